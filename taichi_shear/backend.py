@@ -1,0 +1,55 @@
+"""The one place that calls ``ti.init``.
+
+Nothing in the package initialises Taichi or allocates fields at import time; the driver calls
+:func:`init` once per process with the user's choice of backend, precision and thread count.
+"""
+
+
+import taichi as ti
+
+ARCHES = ("cpu", "gpu", "cuda", "vulkan")
+PRECISIONS = {"f64": ti.f64, "f32": ti.f32}
+
+_current: "dict | None" = None
+
+
+def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
+         offline_cache: bool = True, debug: bool = False) -> dict:
+    """Initialise Taichi once; later calls with the same settings are no-ops, different settings
+    re-initialise (which drops every existing field).  Returns the settings in force.
+
+    arch: "cpu", "gpu" (CUDA, else Vulkan, else Taichi's fallback), "cuda" or "vulkan";
+    threads: CPU worker threads (the serial stepping mode uses one whatever this says);
+    fast_math is off: it made the pair loop about 2x slower on the CPU (vectorised gathers).
+    """
+    global _current
+    if arch not in ARCHES:
+        raise ValueError(f"run.arch = {arch!r} is not one of {ARCHES}")
+    if precision not in PRECISIONS:
+        raise ValueError(f"run.precision = {precision!r} is not one of {tuple(PRECISIONS)}")
+    want = {"arch": arch, "precision": precision, "threads": int(threads),
+            "offline_cache": bool(offline_cache), "debug": bool(debug)}
+    if _current == want:
+        return _current
+    ti_arch = {"cpu": ti.cpu, "gpu": ti.gpu, "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
+    ti.init(
+        arch=ti_arch,
+        default_fp=PRECISIONS[precision],
+        cpu_max_num_threads=max(1, int(threads)),
+        fast_math=False,
+        offline_cache=bool(offline_cache),
+        debug=bool(debug),
+        log_level=ti.WARN,
+    )
+    _current = dict(want)
+    _current["backend"] = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    return _current
+
+
+def current() -> "dict | None":
+    """Settings of the last :func:`init`, with the backend Taichi actually chose."""
+    return _current
+
+
+def dtype(precision: str):
+    return PRECISIONS[precision]

@@ -1,0 +1,400 @@
+"""The Taichi time stepper: particle fields, contact forces and velocity-Verlet steps.
+
+Layout: spheres 0..n_flow-1 are flowing; n_flow..n_all-1 are wall spheres, which have infinite mass
+and move rigidly with their wall's prescribed velocity.  Flat walls (planes at y_lo and y_hi) act on
+flowing spheres as infinite-mass partners.
+
+One step (velocity Verlet; the dashpot sees the predicted velocity v_pred = v + dt/2 a ~ v(t+dt)):
+
+1. drift, every sphere:  v <- v + dt/2 a;  x <- x + dt v.
+   Guards: NaN/inf, a sphere leaving the cell, a one-step move longer than skin/2.
+2. The list is rebuilt when the distance any sphere can have travelled since the last build,
+   bounded by the running sum of max_i |v_i| dt, exceeds skin/2 (conservative: never late).
+3. forces, every flowing sphere: F(x, v_pred) with v_pred = v + dt/2 a_old;
+   guard: an overlap beyond ``max_overlap``.
+4. kick, every flowing sphere: a <- F/m;  v <- v + dt/2 a.
+
+Using v_pred rather than the half-step velocity in the dashpot keeps the measured restitution close
+to e whatever the phase of the contact (../shared/peers/TAICHI-CPU-NOTES.md; tested).
+
+Two modes run the same per-sphere functions:
+
+* ``serial`` (CPU default): ``advance(n)`` runs n whole steps inside one kernel whose outer loop is
+  serialized, with a half neighbour list (each flowing pair once, Newton's third law).  On a CPU a
+  parallel loop costs 60-95 us to launch, about a whole step of the paper's cell, so one launch per
+  n steps on one thread beats parallel loops there.
+* ``parallel`` (GPU, or several CPU threads): one step is a few parallel top-level loops over a
+  full neighbour list, each sphere summing its own force (no atomics, no races).
+
+Within a mode the trajectory is bit-identical run to run (rows of the list are sorted by index).
+"""
+
+import numpy as np
+import taichi as ti
+
+from .contact import SPHERE_MASS, normal_force
+from .neighbors import NeighborList
+from .space import displacement, wrap_position
+
+# status codes written by the guards (0 = running normally)
+OK = 0
+ERR_NAN = 1
+ERR_LEFT_CELL = 2
+ERR_FAST = 3
+ERR_OVERLAP = 4
+OVERFLOW = 5
+STATUS_TEXT = {
+    ERR_NAN: "position or velocity is NaN or inf",
+    ERR_LEFT_CELL: "sphere left the cell",
+    ERR_FAST: "one-step displacement outran half the neighbour-list skin",
+    ERR_OVERLAP: "overlap beyond the bound max_overlap",
+    OVERFLOW: "neighbour-list capacity overflow",
+}
+MODES = ("serial", "parallel")
+
+
+@ti.data_oriented
+class Engine:
+    """Fields and kernels of one simulation.
+
+    scene: a :class:`taichi_shear.scenes.Scene`; kn, gamma_pp, gamma_wall: contact stiffness and
+    damping (pair and infinite-mass partner); dt: time step (d/V); skin: Verlet skin (d);
+    max_overlap: the overlap guard (d); dtype: ti.f64 or ti.f32; mode: "serial" or "parallel".
+    """
+
+    def __init__(
+        self,
+        scene,
+        kn: float,
+        gamma_pp: float,
+        gamma_wall: float,
+        dt: float,
+        skin: float,
+        max_overlap: float,
+        dtype=ti.f64,
+        mode: str = "serial",
+        cell_capacity: int = 16,
+        row_capacity: int = 48,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"mode={mode!r} is not one of {MODES}")
+        self.scene = scene
+        self.mode = mode
+        self.n_flow = scene.n_flow
+        self.n_all = scene.n_flow + scene.n_wall
+        self.dtype = dtype
+        self.kn, self.gamma_pp, self.gamma_wall = float(kn), float(gamma_pp), float(gamma_wall)
+        self.dt, self.half_dt = float(dt), 0.5 * float(dt)
+        self.skin, self.max_overlap = float(skin), float(max_overlap)
+        self.half_skin = 0.5 * self.skin
+        self.inv_mass = 1.0 / SPHERE_MASS
+        self.sigma = 1.0  # contact distance of two unit spheres (d)
+        self.radius = 0.5
+        self.huge = 1e30  # |x| beyond this (or NaN, which fails every comparison) is a blow-up
+        self.periodic_y = bool(scene.periodic_y)
+        self.flat_walls = bool(scene.flat_walls)
+        self.y_lo, self.y_hi = float(scene.y_lo), float(scene.y_hi)
+        self.box = ti.Vector(list(scene.box), dt=dtype)
+        self.cell_capacity, self.row_capacity = cell_capacity, row_capacity
+        n = max(1, self.n_all)
+        self.x = ti.Vector.field(3, dtype, n)
+        self.v = ti.Vector.field(3, dtype, n)
+        self.acc = ti.Vector.field(3, dtype, max(1, self.n_flow))
+        self.frc = ti.Vector.field(3, dtype, max(1, self.n_flow))
+        self.travel = ti.field(ti.f64, ())  # bound on any sphere's displacement since the build
+        self.status = ti.field(ti.i32, ())
+        self.err_index = ti.field(ti.i32, ())
+        self.err_value = ti.field(ti.f64, ())
+        self.steps = ti.field(ti.i64, ())
+        self.nl = NeighborList(
+            self.n_flow,
+            self.n_all,
+            scene.box,
+            scene.y_lo,
+            1.0 + self.skin,
+            self.periodic_y,
+            cell_capacity,
+            row_capacity,
+            half=(mode == "serial"),
+        )
+
+    # ------------------------------------------------------------------ guards
+    @ti.func
+    def fail(self, code, i, value):
+        """Record the first failure (code, sphere, value); later ones keep the first."""
+        if self.status[None] == OK:
+            self.status[None] = code
+            self.err_index[None] = i
+            self.err_value[None] = ti.cast(value, ti.f64)
+
+    @ti.func
+    def check_sphere(self, i, x, v2):
+        """Guards on flowing sphere i after its drift (x: new position, v2: squared drift speed).
+        Checking x alone catches a NaN or inf velocity too: x + dt v is then NaN or inf."""
+        if not (ti.abs(x[0]) < self.huge and ti.abs(x[1]) < self.huge and ti.abs(x[2]) < self.huge):
+            self.fail(ERR_NAN, i, x[1])
+        elif ti.static(not self.periodic_y) and (x[1] < self.y_lo or x[1] > self.y_hi):
+            self.fail(ERR_LEFT_CELL, i, x[1])
+        elif v2 * self.dt * self.dt > self.half_skin * self.half_skin:
+            self.fail(ERR_FAST, i, ti.sqrt(v2) * self.dt)
+
+    # ------------------------------------------------------------------ per-sphere bodies
+    @ti.func
+    def drift_one(self, i):
+        """Stage 1 for sphere i; returns its squared drift speed (V^2)."""
+        v = self.v[i]
+        if i < self.n_flow:
+            v += self.half_dt * self.acc[i]
+            self.v[i] = v
+        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        self.x[i] = x
+        v2 = v.norm_sqr()
+        if i < self.n_flow:
+            self.check_sphere(i, x, v2)
+        return v2
+
+    @ti.func
+    def predicted_velocity(self, j):
+        """v(t + dt) predicted from the half-step velocity and the old acceleration (wall spheres
+        move at their constant wall velocity)."""
+        v = self.v[j]
+        if j < self.n_flow:
+            v += self.half_dt * self.acc[j]
+        return v
+
+    @ti.func
+    def flat_wall_force(self, y, vy):
+        """y-force (rho_p d^2 V^2) of the two flat walls on a sphere at height y, velocity vy."""
+        fy = ti.cast(0.0, self.dtype)
+        if ti.static(self.flat_walls):
+            d_lo = self.radius - (y - self.y_lo)
+            if d_lo > 0.0:
+                fy += normal_force(d_lo, vy, self.kn, self.gamma_wall)
+            d_hi = self.radius - (self.y_hi - y)
+            if d_hi > 0.0:
+                fy -= normal_force(d_hi, -vy, self.kn, self.gamma_wall)
+        return fy
+
+    @ti.func
+    def pair_force(self, i, j, xi, vi, react: ti.template()):
+        """Contact force on flowing sphere i (position xi, predicted velocity vi) from sphere j;
+        zero when they do not touch.  With ``react`` the reaction is added to a flowing j."""
+        f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+        d = displacement(xi, self.x[j], self.box, self.periodic_y)
+        r2 = d.norm_sqr()
+        if r2 < self.sigma * self.sigma:
+            r = ti.sqrt(r2)
+            nij = d / r
+            delta = self.sigma - r
+            if delta > self.max_overlap:
+                self.fail(ERR_OVERLAP, i, delta)
+            gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
+            vn = (vi - self.predicted_velocity(j)).dot(nij)
+            f = normal_force(delta, vn, self.kn, gamma) * nij
+            if ti.static(react):
+                if j < self.n_flow:
+                    self.frc[j] -= f
+        return f
+
+    @ti.func
+    def row_force(self, i):
+        """Force on flowing sphere i from the flat walls and its row of the list.  With the half
+        list (serial mode) the reaction -f_ij goes to sphere j; in parallel it would race."""
+        xi, vi = self.x[i], self.predicted_velocity(i)
+        f = ti.Vector([0.0, self.flat_wall_force(xi[1], vi[1]), 0.0], dt=self.dtype)
+        for m in range(self.nl.count[i]):
+            f += self.pair_force(i, self.nl.nbr[i, m], xi, vi, self.mode == "serial")
+        return f
+
+    @ti.func
+    def kick_one(self, i):
+        a = self.frc[i] * self.inv_mass
+        self.acc[i] = a
+        self.v[i] += self.half_dt * a
+
+    @ti.func
+    def zero_force(self, i):
+        self.frc[i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+
+    # ------------------------------------------------------------------ serial stages
+    @ti.func
+    def forces_serial(self):
+        for i in range(self.n_flow):
+            self.zero_force(i)
+        for i in range(self.n_flow):
+            self.frc[i] += self.row_force(i)
+
+    @ti.func
+    def rebuild_serial(self):
+        self.nl.reset_needs()
+        self.travel[None] = 0.0
+        for c in range(self.nl.cell_count.shape[0]):
+            self.nl.clear_cell(c)
+        for i in range(self.n_all):
+            self.nl.bin_one(i, self.x[i])
+        for i in range(self.n_flow):
+            self.nl.build_row(i, self.x, self.box)
+        if self.nl.overflowed_ti():
+            self.status[None] = OVERFLOW
+
+    @ti.func
+    def rebuild_if_needed_serial(self, vmax2):
+        self.travel[None] += self.dt * ti.sqrt(ti.cast(vmax2, ti.f64))
+        if self.travel[None] > self.half_skin:
+            self.rebuild_serial()
+
+    @ti.func
+    def forces_and_kick_serial(self):
+        self.forces_serial()
+        for i in range(self.n_flow):
+            self.kick_one(i)
+        self.steps[None] += 1
+
+    # ------------------------------------------------------------------ serial kernels (CPU)
+    @ti.kernel
+    def _advance_serial(self, nsteps: ti.i32) -> ti.i32:
+        done = 0
+        ti.loop_config(serialize=True)
+        for _ in range(nsteps):
+            if self.status[None] == OK:
+                vmax2 = ti.cast(0.0, self.dtype)
+                for i in range(self.n_all):
+                    vmax2 = ti.max(vmax2, self.drift_one(i))
+                if self.status[None] == OK:
+                    self.rebuild_if_needed_serial(vmax2)
+                if self.status[None] == OK:
+                    self.forces_and_kick_serial()
+                    done += 1
+        return done
+
+    @ti.kernel
+    def _prime_serial(self):
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.rebuild_serial()
+            if self.status[None] == OK:
+                self.forces_serial()
+                for i in range(self.n_flow):
+                    self.acc[i] = self.frc[i] * self.inv_mass
+
+    @ti.kernel
+    def _finish_serial(self):
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.rebuild_serial()
+            if self.status[None] == OK:
+                self.forces_and_kick_serial()
+
+    # ------------------------------------------------------------------ parallel kernels (GPU)
+    @ti.kernel
+    def _drift_parallel(self) -> ti.f64:
+        vmax2 = 0.0
+        for i in range(self.n_all):
+            ti.atomic_max(vmax2, ti.cast(self.drift_one(i), ti.f64))
+        return vmax2
+
+    @ti.kernel
+    def _rebuild_parallel(self):
+        self.nl.reset_needs()
+        self.travel[None] = 0.0
+        for c in range(self.nl.cell_count.shape[0]):
+            self.nl.clear_cell(c)
+        for i in range(self.n_all):
+            self.nl.bin_one(i, self.x[i])
+        for i in range(self.n_flow):
+            self.nl.build_row(i, self.x, self.box)
+        if self.nl.overflowed_ti():
+            self.status[None] = OVERFLOW
+
+    @ti.kernel
+    def _forces_parallel(self):
+        for i in range(self.n_flow):
+            self.frc[i] = self.row_force(i)
+
+    @ti.kernel
+    def _kick_parallel(self):
+        for i in range(self.n_flow):
+            self.kick_one(i)
+        self.steps[None] += 1
+
+    @ti.kernel
+    def _acc_from_forces(self):
+        for i in range(self.n_flow):
+            self.acc[i] = self.frc[i] * self.inv_mass
+
+    def _step_parallel(self) -> int:
+        if self.status[None] != OK:
+            return 0
+        vmax2 = self._drift_parallel()
+        if self.status[None] != OK:
+            return 0
+        self.travel[None] += self.dt * float(np.sqrt(vmax2))
+        if self.travel[None] > self.half_skin:
+            self._rebuild_parallel()
+            if self.status[None] != OK:
+                return 0
+        self._forces_parallel()
+        self._kick_parallel()
+        return 1
+
+    # ------------------------------------------------------------------ public driver API
+    def prime(self) -> None:
+        """Build the list and the t = 0 accelerations (v_pred = v: acc is zero before this)."""
+        self.acc.fill(0.0)
+        if self.mode == "serial":
+            self._prime_serial()
+        else:
+            self._rebuild_parallel()
+            if self.status[None] == OK:
+                self._forces_parallel()
+                self._acc_from_forces()
+
+    def advance(self, nsteps: int) -> int:
+        """Run up to nsteps steps; stops early when a guard fires (see ``status``). Returns the
+        number of steps completed."""
+        if self.mode == "serial":
+            return int(self._advance_serial(nsteps))
+        done = 0
+        for _ in range(nsteps):
+            if not self._step_parallel():
+                break
+            done += 1
+        return done
+
+    def finish_interrupted_step(self) -> None:
+        """Complete a step whose list build overflowed (after the driver reallocated): rebuild,
+        then forces and kick."""
+        if self.mode == "serial":
+            self._finish_serial()
+        else:
+            self._rebuild_parallel()
+            if self.status[None] == OK:
+                self._forces_parallel()
+                self._kick_parallel()
+
+    # ------------------------------------------------------------------ state in and out
+    def load(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None" = None) -> None:
+        """Copy positions and velocities (n_all, 3) (and optionally accelerations) in."""
+        self.x.from_numpy(_padded(x, self.x.shape[0], self.dtype))
+        self.v.from_numpy(_padded(v, self.v.shape[0], self.dtype))
+        if acc is not None:
+            self.acc.from_numpy(_padded(acc, self.acc.shape[0], self.dtype))
+
+    def positions(self) -> np.ndarray:
+        return self.x.to_numpy()[: self.n_all].astype(np.float64)
+
+    def velocities(self) -> np.ndarray:
+        return self.v.to_numpy()[: self.n_all].astype(np.float64)
+
+    def accelerations(self) -> np.ndarray:
+        return self.acc.to_numpy()[: self.n_flow].astype(np.float64)
+
+    def forces(self) -> np.ndarray:
+        """Contact forces (n_flow, 3) of the last force evaluation."""
+        return self.frc.to_numpy()[: self.n_flow].astype(np.float64)
+
+
+def _padded(a: np.ndarray, n: int, dtype) -> np.ndarray:
+    out = np.zeros((n, 3), dtype=np.float64 if dtype == ti.f64 else np.float32)
+    out[: len(a)] = a
+    return out

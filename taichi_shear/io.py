@@ -1,0 +1,129 @@
+"""Files: every write is atomic (a temporary file in the same folder, then ``os.replace``), so a
+killed run never leaves a half-written file behind.
+
+* ``*.npz`` state: positions ``x`` (n_all, 3), velocities ``v``, accelerations ``acc`` (n_flow, 3),
+  ``n_flow``, ``wall_id``, ``step``, ``time``, ``box``, ``y_lo``, and ``meta`` (a JSON string).
+* ``*.xyz``: extended XYZ (OVITO, ASE and ParaView's readers open it): species F (flowing),
+  B (bottom wall), T (top wall); columns pos (d), velo (V), radius (d).
+* ``summary.json``: parameters, derived contact values, geometry, timings, version, machine.
+* ``profile.csv`` / ``profile.npz``: the time-averaged slice profile (header lines start with #).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+from contextlib import contextmanager
+
+import numpy as np
+
+
+@contextmanager
+def atomic_open(path: str, mode: str = "w"):
+    """Open a temporary file beside ``path``; on success it replaces ``path`` in one step."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: str, data: dict) -> None:
+    with atomic_open(path) as fh:
+        json.dump(data, fh, indent=2, sort_keys=False, default=_jsonable)
+        fh.write("\n")
+
+
+def _jsonable(obj):
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+def write_state(path: str, state: dict, meta: dict) -> None:
+    """Save a state dict (see module doc) with a JSON ``meta`` string."""
+    with atomic_open(path, "wb") as fh:
+        np.savez(fh, meta=json.dumps(meta, default=_jsonable), **state)
+
+
+def read_state(path: str) -> tuple[dict, dict]:
+    """Inverse of :func:`write_state`: (state arrays, meta dict)."""
+    with np.load(path, allow_pickle=False) as z:
+        state = {k: z[k] for k in z.files if k != "meta"}
+        meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+    return state, meta
+
+
+def write_xyz(path: str, x: np.ndarray, v: np.ndarray, n_flow: int, wall_id: np.ndarray,
+              box, y_lo: float, step: int, time: float) -> None:
+    """One extended-XYZ frame of all spheres."""
+    species = np.array(["F"] * n_flow + ["B" if w == 0 else "T" for w in wall_id])
+    lx, ly, lz = box
+    header = (f'Lattice="{lx:.10g} 0 0 0 {ly:.10g} 0 0 0 {lz:.10g}" Origin="0 {y_lo:.10g} 0" '
+              f'Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1 pbc="T F T" '
+              f"step={step} time={time:.10g}")
+    with atomic_open(path) as fh:
+        fh.write(f"{len(x)}\n{header}\n")
+        for s, p, q in zip(species, x, v):
+            fh.write(f"{s} {p[0]:.10g} {p[1]:.10g} {p[2]:.10g} "
+                     f"{q[0]:.10g} {q[1]:.10g} {q[2]:.10g} 0.5\n")
+
+
+def read_xyz(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """(species, positions, velocities, comment line) of the first frame of an extended-XYZ file."""
+    with open(path) as fh:
+        n = int(fh.readline())
+        comment = fh.readline().strip()
+        rows = [fh.readline().split() for _ in range(n)]
+    species = np.array([r[0] for r in rows])
+    vals = np.array([[float(t) for t in r[1:7]] for r in rows]).reshape(n, 6)
+    return species, vals[:, :3], vals[:, 3:], comment
+
+
+def write_profile(path_base: str, columns: dict[str, np.ndarray], header: dict) -> None:
+    """Write ``path_base``.csv (with ``# key: value`` header lines) and ``path_base``.npz."""
+    names = list(columns)
+    table = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
+    with atomic_open(path_base + ".csv") as fh:
+        fh.write("# " + json.dumps(header, default=_jsonable) + "\n")
+        fh.write(",".join(names) + "\n")
+        for row in table:
+            fh.write(",".join(f"{val:.10g}" for val in row) + "\n")
+    with atomic_open(path_base + ".npz", "wb") as fh:
+        np.savez(fh, header=json.dumps(header, default=_jsonable), **columns)
+
+
+def machine_info() -> dict:
+    """What ran it: host, processor, cores, Python."""
+    return {
+        "node": platform.node(),
+        "processor": _cpu_model(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "system": platform.platform(),
+    }
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"

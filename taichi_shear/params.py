@@ -1,0 +1,374 @@
+"""Typed, validated parameters: one source of truth for every setting, its unit and its range.
+
+Three sections, as in a scene file::
+
+    [scene]   kind = "shear", n = 3132, psi = "pi/5", ...
+    [contact] kn = 2e5, e = 0.7
+    [run]     steps = 20000, arch = "cpu", ...
+
+:func:`load_toml` reads a file, :func:`apply_overrides` applies ``--name value`` pairs from the CLI,
+and :meth:`Params.validate` rejects every bad value before any work is done, with an error naming
+the parameter and the allowed range (:class:`ParameterError`).  Units: d = 1, rho_p = 1, V = 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import contact as C
+
+
+class ParameterError(ValueError):
+    """A parameter is unknown, of the wrong type or outside its allowed range."""
+
+
+def spec(default, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
+         unit="", doc="", optional=False):
+    """A dataclass field with its type, range and unit in the metadata."""
+    meta = dict(kind=kind, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices,
+                unit=unit, doc=doc, optional=optional)
+    return field(default=default, metadata=meta)
+
+
+def _range_text(m) -> str:
+    if m["choices"]:
+        return "one of " + ", ".join(repr(c) for c in m["choices"])
+    lo = "-inf" if m["lo"] is None else _fmt(m["lo"])
+    hi = "inf" if m["hi"] is None else _fmt(m["hi"])
+    left = "(" if (m["lo_open"] or m["lo"] is None) else "["
+    right = ")" if (m["hi_open"] or m["hi"] is None) else "]"
+    return f"{left}{lo}, {hi}{right}" + (f" {m['unit']}" if m["unit"] else "")
+
+
+def _fmt(x) -> str:
+    for name, val in (("pi/2", math.pi / 2), ("pi", math.pi)):
+        if isinstance(x, float) and abs(x - val) < 1e-15:
+            return name
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+_PI_FRACTION = re.compile(r"^\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
+
+
+def parse_angle(value: Any, name: str) -> float:
+    """An angle in radians: a number, or a string such as "pi/5", "2pi/5", "0.2 pi"."""
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} = {value!r} must be a number or a string like 'pi/5'")
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str):
+        m = _PI_FRACTION.match(value.lower())
+        if m:
+            num = float(m.group(1)) if m.group(1) not in ("", ".") else 1.0
+            den = float(m.group(2)) if m.group(2) else 1.0
+            return num * math.pi / den
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    raise ParameterError(f"{name} = {value!r} must be a number (rad) or a string like 'pi/5'")
+
+
+def _coerce(value: Any, m: dict, name: str, from_text: bool) -> Any:
+    """Check (TOML) or convert (CLI text) one value to the field's type."""
+    kind = m["kind"]
+    if value is None:
+        if m["optional"]:
+            return None
+        raise ParameterError(f"{name} must be given ({_range_text(m)})")
+    if from_text and isinstance(value, str):
+        low = value.strip().lower()
+        if m["optional"] and low in ("none", ""):
+            return None
+        if kind is bool:
+            if low in ("true", "1", "yes", "on"):
+                return True
+            if low in ("false", "0", "no", "off"):
+                return False
+            raise ParameterError(f"{name} = {value!r} must be true or false")
+        if kind is int:
+            try:
+                return int(float(low)) if float(low).is_integer() else _bad(name, value, kind)
+            except ValueError:
+                _bad(name, value, kind)
+        if kind is float:
+            try:
+                return float(low)
+            except ValueError:
+                _bad(name, value, kind)
+        if kind == "angle":
+            return parse_angle(value, name)
+        return value
+    if kind == "angle":
+        return parse_angle(value, name)
+    if kind is bool:
+        if not isinstance(value, bool):
+            _bad(name, value, kind)
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            _bad(name, value, kind)
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            _bad(name, value, kind)
+        return float(value)
+    if kind is str and not isinstance(value, str):
+        _bad(name, value, kind)
+    return value
+
+
+def _bad(name, value, kind):
+    tname = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}.get(
+        kind, str(kind))
+    raise ParameterError(f"{name} = {value!r} has the wrong type: it must be {tname}")
+
+
+def _check_range(value, m: dict, name: str) -> None:
+    if value is None:
+        return
+    if m["choices"] is not None:
+        if value not in m["choices"]:
+            raise ParameterError(f"{name} = {value!r} is not allowed: {_range_text(m)}")
+        return
+    lo, hi = m["lo"], m["hi"]
+    bad = (
+        (lo is not None and (value < lo or (m["lo_open"] and value == lo)))
+        or (hi is not None and (value > hi or (m["hi_open"] and value == hi)))
+        or (isinstance(value, float) and not math.isfinite(value))
+    )
+    if bad:
+        raise ParameterError(
+            f"{name} = {_fmt(value) if isinstance(value, float) else value} is outside the "
+            f"allowed range {_range_text(m)}")
+
+
+@dataclass
+class SceneParams:
+    """What is simulated."""
+
+    kind: str = spec("shear", str, choices=("shear", "binary", "box"),
+                     doc="shear: the paper's cell; binary: one collision; box: periodic box")
+    n: int = spec(3132, int, lo=0, hi=10_000_000, doc="number of flowing spheres (shear, box)")
+    psi: float = spec(math.pi / 5, "angle", lo=0.0, hi=math.pi / 2, lo_open=True, hi_open=True,
+                      unit="rad", doc="wall bumpiness, sin(psi) = (1 + l)/2")
+    lx: float = spec(20.0, float, lo=0.0, lo_open=True, unit="d", doc="cell length along x")
+    lz: float = spec(10.0, float, lo=0.0, lo_open=True, unit="d", doc="cell width along z")
+    h: float = spec(18.0, float, lo=1.0, unit="d", doc="gap between the bumpy walls' tops")
+    wall: str = spec("hex", str, choices=("hex", "disordered"), doc="bumpy wall kind")
+    init: str = spec("rest", str, choices=("rest", "linear"),
+                     doc="initial velocities: at rest, or u = y/H")
+    init_fluct: float = spec(0.0, float, lo=0.0, hi=10.0, unit="V",
+                             doc="std of Gaussian initial velocity noise per component")
+    wall_speed: float = spec(1.0, float, lo=0.0, hi=100.0, unit="V", doc="top wall speed")
+    flat_walls: bool = spec(True, bool, doc="flat walls at y = -1 and H + 1")
+    partner: str = spec("sphere", str, choices=("sphere", "wall_sphere", "flat_wall"),
+                        doc="binary collision partner")
+    speed: float = spec(1.0, float, lo=0.0, hi=100.0, lo_open=True, unit="V",
+                        doc="binary collision impact speed")
+    impact: float = spec(0.0, float, lo=0.0, hi=1.0, hi_open=True, unit="d",
+                         doc="binary collision impact parameter")
+    phi: float = spec(0.3, float, lo=0.0, hi=0.6, lo_open=True, doc="box volume fraction")
+    temperature: float = spec(1.0, float, lo=0.0, hi=100.0, lo_open=True, unit="V^2",
+                              doc="box initial granular temperature")
+    seed: int = spec(0, int, lo=0, hi=2**63 - 1, doc="random seed of the placement and noise")
+
+
+@dataclass
+class ContactParams:
+    """Linear spring-dashpot contact law (normal only)."""
+
+    kn: float = spec(2.0e5, float, lo=0.0, lo_open=True, unit="rho_p d V^2",
+                     doc="normal stiffness")
+    e: float = spec(0.7, float, lo=0.0, hi=1.0, lo_open=True,
+                    doc="restitution of a pair of flowing spheres")
+    e_wall: float | None = spec(None, float, lo=0.0, hi=1.0, lo_open=True, optional=True,
+                                doc="restitution against walls (default: same gamma_n as pairs)")
+
+    def damping(self) -> tuple[float, float]:
+        """(gamma_pp, gamma_wall) in rho_p d^2 V."""
+        g_pp = C.damping_from_restitution(self.e, self.kn, C.PAIR_REDUCED_MASS)
+        g_w = g_pp if self.e_wall is None else C.damping_from_restitution(
+            self.e_wall, self.kn, C.WALL_REDUCED_MASS)
+        return g_pp, g_w
+
+    def contact_time(self) -> float:
+        return C.contact_time(self.kn, self.damping()[0], C.PAIR_REDUCED_MASS)
+
+    def wall_restitution(self) -> float:
+        return C.restitution(self.kn, self.damping()[1], C.WALL_REDUCED_MASS)
+
+
+@dataclass
+class RunParams:
+    """How it is run."""
+
+    steps: int = spec(20000, int, lo=0, hi=10**12, doc="time steps to run")
+    dt: float = spec(0.0, float, lo=0.0, unit="d/V", doc="time step; 0: t_c / steps_per_contact")
+    steps_per_contact: float = spec(30.0, float, lo=1.0, doc="t_c / dt when dt = 0")
+    skin: float = spec(0.06, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
+                       doc="neighbour-list skin")
+    precision: str = spec("f64", str, choices=("f64", "f32"), doc="floating-point precision")
+    arch: str = spec("cpu", str, choices=("cpu", "gpu", "cuda", "vulkan"), doc="Taichi backend")
+    threads: int = spec(1, int, lo=1, hi=1024, doc="CPU threads (parallel mode)")
+    mode: str = spec("auto", str, choices=("auto", "serial", "parallel"),
+                     doc="auto: serial on a 1-thread CPU, parallel otherwise")
+    max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
+                              doc="overlap guard: a larger overlap stops the run")
+    steps_per_launch: int = spec(500, int, lo=1, hi=10**6, doc="steps per kernel launch (serial)")
+    progress: bool = spec(True, bool, doc="show a progress line on stderr")
+    out: str = spec("runs/shear", str, doc="output folder")
+    slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the velocity profile written")
+    sample_every: int = spec(100, int, lo=1, hi=10**9, doc="steps between profile samples")
+    sample_from: float = spec(0.5, float, lo=0.0, hi=1.0, hi_open=True,
+                              doc="fraction of the run skipped before profiles are averaged")
+
+
+SECTIONS = {"scene": SceneParams, "contact": ContactParams, "run": RunParams}
+
+
+@dataclass
+class Params:
+    scene: SceneParams = field(default_factory=SceneParams)
+    contact: ContactParams = field(default_factory=ContactParams)
+    run: RunParams = field(default_factory=RunParams)
+
+    # ------------------------------------------------------------------ derived
+    def time_step(self) -> float:
+        """dt (d/V): run.dt if set, else t_c / run.steps_per_contact."""
+        return self.run.dt if self.run.dt > 0 else self.contact.contact_time() / self.run.steps_per_contact
+
+    def resolved_mode(self) -> str:
+        if self.run.mode != "auto":
+            return self.run.mode
+        return "serial" if (self.run.arch == "cpu" and self.run.threads == 1) else "parallel"
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> "Params":
+        """Check every field and the cross-field constraints; raise ParameterError on the first
+        bad value.  Returns self."""
+        for sec_name in SECTIONS:
+            sec = getattr(self, sec_name)
+            for f in dataclasses.fields(sec):
+                name = f"{sec_name}.{f.name}"
+                value = _coerce(getattr(sec, f.name), f.metadata, name, from_text=False)
+                _check_range(value, f.metadata, name)
+                setattr(sec, f.name, value)
+        self._check_time_step()
+        self._check_geometry()
+        if self.resolved_mode() == "serial" and self.run.arch != "cpu":
+            raise ParameterError("run.mode = 'serial' runs on the CPU only: use 'parallel' or "
+                                 "'auto' with run.arch = " + repr(self.run.arch))
+        return self
+
+    def _check_time_step(self) -> None:
+        bound = C.stable_dt_bound(self.contact.kn)
+        dt = self.time_step()
+        if dt > bound:
+            tc = self.contact.contact_time()
+            what = "run.dt" if self.run.dt > 0 else "run.steps_per_contact"
+            raise ParameterError(
+                f"{what} gives dt = {dt:.4g}, above the stability bound {bound:.4g} "
+                f"(= t_c/{tc / bound:.2f}); allowed: dt in (0, {bound:.4g}] d/V, i.e. "
+                f"run.steps_per_contact >= {tc / bound:.2f}")
+
+    def _check_geometry(self) -> None:
+        from . import scenes  # NumPy only
+
+        s, r_list = self.scene, 1.0 + self.run.skin
+        if s.kind == "shear":
+            for name, length in (("scene.lx", s.lx), ("scene.lz", s.lz)):
+                if length < 3 * r_list:
+                    raise ParameterError(
+                        f"{name} = {length:g} is below 3 neighbour-list radii; allowed: "
+                        f">= {3 * r_list:g} d")
+            free_h = s.h - 1.0 - 2 * scenes.LAYER_MARGIN
+            cap = scenes.lattice_capacity(s.lx, max(free_h, 0.0), s.lz, False) if free_h >= 0 else 0
+            if s.n > cap:
+                raise ParameterError(
+                    f"scene.n = {s.n} is more than fit between the walls of this cell: allowed "
+                    f"[0, {cap}] for lx = {s.lx:g}, lz = {s.lz:g}, h = {s.h:g}")
+        elif s.kind == "box":
+            if s.n < 1:
+                raise ParameterError("scene.n = 0 is outside the allowed range [1, ...] for a box")
+            side = (s.n * math.pi / 6 / s.phi) ** (1 / 3)
+            if side < 3 * r_list:
+                raise ParameterError(
+                    f"scene.n = {s.n} at scene.phi = {s.phi:g} makes a box of side {side:.3g}, "
+                    f"below 3 neighbour-list radii ({3 * r_list:g}); allowed: scene.n >= "
+                    f"{math.ceil((3 * r_list) ** 3 * s.phi / (math.pi / 6))}")
+            cap = scenes.lattice_capacity(side, side, side, True)
+            if s.n > cap:
+                raise ParameterError(
+                    f"scene.phi = {s.phi:g} is above what the placer reaches for n = {s.n} "
+                    f"(at most {cap} spheres in that box)")
+
+    # ------------------------------------------------------------------ dict / TOML
+    def to_dict(self) -> dict:
+        return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Params":
+        """Build from nested dicts; unknown sections or keys are errors."""
+        p = cls()
+        for sec_name, values in data.items():
+            if sec_name not in SECTIONS:
+                raise ParameterError(
+                    f"unknown section [{sec_name}]; allowed: {', '.join(SECTIONS)}")
+            if not isinstance(values, dict):
+                raise ParameterError(f"[{sec_name}] must be a table of key = value pairs")
+            sec = getattr(p, sec_name)
+            known = {f.name: f for f in dataclasses.fields(sec)}
+            for key, value in values.items():
+                if key not in known:
+                    raise ParameterError(
+                        f"unknown parameter {sec_name}.{key}; allowed: {', '.join(known)}")
+                setattr(sec, key, _coerce(value, known[key].metadata, f"{sec_name}.{key}", False))
+        return p
+
+
+def load_toml(path: str) -> Params:
+    """Read a scene file (TOML) into unvalidated Params (call validate())."""
+    with open(path, "rb") as fh:
+        try:
+            data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"{path}: not valid TOML: {exc}") from exc
+    return Params.from_dict(data)
+
+
+def field_index() -> dict[str, tuple[str, dataclasses.Field]]:
+    """Flag name -> (section, field) for every parameter (names are unique across sections)."""
+    out = {}
+    for sec_name, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            out[f.name] = (sec_name, f)
+    return out
+
+
+def apply_overrides(p: Params, overrides: dict[str, str]) -> Params:
+    """Apply CLI text values keyed by field name (``e``) or ``section.name`` (``contact.e``)."""
+    index = field_index()
+    for key, text in overrides.items():
+        name = key.split(".", 1)[-1]
+        if name not in index or ("." in key and key.split(".")[0] != index[name][0]):
+            raise ParameterError(f"unknown parameter {key}; see --help for the list")
+        sec_name, f = index[name]
+        value = _coerce(text, f.metadata, f"{sec_name}.{name}", from_text=True)
+        setattr(getattr(p, sec_name), name, value)
+    return p
+
+
+def describe() -> str:
+    """One line per parameter: name, default, range and meaning (for --help and the README)."""
+    lines = []
+    for sec_name, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            lines.append(f"{sec_name}.{f.name} = {f.default!r}  {_range_text(m)}  {m['doc']}")
+    return "\n".join(lines)

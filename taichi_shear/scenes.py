@@ -1,0 +1,243 @@
+"""Scenes (NumPy only): initial positions and velocities of flowing and wall spheres.
+
+* ``shear_cell``: the paper's plane shear cell between bumpy walls (hexagonal or disordered), flat
+  walls at y = -1 and y = H + 1, the top wall moving at +x.
+* ``binary_collision``: one flowing sphere against a flowing sphere, a fixed wall sphere or a flat
+  wall, head on (or with an impact parameter), in an otherwise empty cell.
+* ``periodic_box``: N spheres in a fully periodic cube at a given volume fraction and temperature.
+
+Flowing spheres are placed on a staggered lattice fitted to the free region (square layers along y,
+alternate layers shifted by half a spacing in x and z), a seeded random subset of its sites is kept
+and each sphere is jittered inside a ball small enough that no two spheres can overlap.  Random
+sequential addition would jam near a volume fraction of 0.38, below the paper's 0.45.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import walls as W
+from .space import displacement_np
+
+LAYER_MARGIN = 0.05
+"""Distance (d) kept between the outermost lattice layers and the free region's faces, so the
+jitter cannot push a sphere into a wall."""
+
+MAX_JITTER = 0.1
+"""Largest random displacement (d) of a lattice site."""
+
+
+@dataclass
+class Scene:
+    """Everything the engine needs to start: geometry (d) and the initial state (d, V).
+
+    Spheres 0..n_flow-1 are flowing, the rest are wall spheres (``wall_id`` 0 = bottom, 1 = top).
+    ``box`` = (Lx, Ly, Lz): Ly is the binned y extent, from y_lo to y_lo + Ly.
+    """
+
+    name: str
+    box: tuple[float, float, float]
+    y_lo: float
+    y_hi: float
+    periodic_y: bool
+    flat_walls: bool
+    x: np.ndarray
+    v: np.ndarray
+    n_flow: int
+    wall_id: np.ndarray
+    accessible_volume: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_wall(self) -> int:
+        return len(self.x) - self.n_flow
+
+    @property
+    def mean_volume_fraction(self) -> float:
+        """Flowing-sphere volume over the accessible volume."""
+        return self.n_flow * W.SPHERE_VOLUME / self.accessible_volume
+
+
+W.SPHERE_VOLUME = math.pi / 6.0
+
+
+def _lattice(lx: float, ly: float, lz: float, y0: float, periodic_y: bool, n: int):
+    """Best staggered lattice with at least n sites in [0,lx) x [y0, y0+ly] x [0,lz).
+
+    Returns (sites (m, 3), nearest-neighbour distance); the distance is maximised.
+    """
+    best = None
+    for nx in range(1, int(lx) + 2):
+        for nz in range(1, int(lz) + 2):
+            per_layer = nx * nz
+            nl = max(1, math.ceil(n / per_layer))
+            if periodic_y:
+                if nl % 2:
+                    nl += 1  # alternate layers must tile the periodic y direction
+                dy = ly / nl
+            else:
+                dy = ly / (nl - 1) if nl > 1 else math.inf
+            sx, sz = lx / nx, lz / nz
+            nn = min(sx, sz, 2.0 * dy, math.sqrt((sx / 2) ** 2 + (sz / 2) ** 2 + dy**2))
+            if nl == 1:
+                nn = min(sx, sz)
+            if best is None or nn > best[0]:
+                best = (nn, nx, nz, nl, dy)
+    nn, nx, nz, nl, dy = best
+    sx, sz = lx / nx, lz / nz
+    sites = []
+    for k in range(nl):
+        off = 0.5 if k % 2 else 0.0
+        y = y0 + (k + (0.5 if periodic_y else 0.0)) * dy if nl > 1 else y0 + 0.5 * ly
+        for j in range(nz):
+            for i in range(nx):
+                sites.append(((i + off + 0.25) * sx, y, (j + off + 0.25) * sz))
+    return np.array(sites), nn
+
+
+def lattice_capacity(lx: float, ly: float, lz: float, periodic_y: bool) -> int:
+    """Most spheres the placer can put without overlap in the given free region (y extent ly)."""
+    lo, hi = 1, int(lx * (ly + 1) * lz * 2) + 2
+    while lo < hi:  # largest n whose best lattice still has nn >= 1
+        mid = (lo + hi + 1) // 2
+        _, nn = _lattice(lx, ly, lz, 0.0, periodic_y, mid)
+        if nn >= 1.0:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+def place_flowing(
+    rng: np.random.Generator, n: int, lx: float, ly: float, lz: float, y0: float, periodic_y: bool
+) -> np.ndarray:
+    """(n, 3) non-overlapping centres in the free region (see module doc); raises ValueError when
+    n spheres do not fit."""
+    if n == 0:
+        return np.zeros((0, 3))
+    sites, nn = _lattice(lx, ly, lz, y0, periodic_y, n)
+    if nn < 1.0:
+        raise ValueError(f"{n} spheres do not fit in the free region (lattice spacing {nn:.3f} < 1)")
+    pick = np.sort(rng.choice(len(sites), n, replace=False))
+    p = sites[pick]
+    amp = min(MAX_JITTER, 0.5 * (nn - 1.0))
+    if amp > 0:
+        u = rng.normal(size=(n, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        p = p + u * amp * rng.uniform(size=(n, 1)) ** (1.0 / 3.0)
+    p[:, 0] %= lx
+    p[:, 2] %= lz
+    if periodic_y:
+        p[:, 1] = y0 + (p[:, 1] - y0) % ly
+    return p
+
+
+def min_distance(x: np.ndarray, box, periodic_y: bool, n_first: int | None = None) -> float:
+    """Smallest centre distance between sphere i < n_first (default all) and any other sphere."""
+    n_first = len(x) if n_first is None else n_first
+    best = math.inf
+    for i in range(n_first):
+        d = displacement_np(x[i], x[i + 1 :], box, periodic_y)
+        if len(d):
+            best = min(best, float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d)))))
+    return best
+
+
+def initial_velocities(
+    rng: np.random.Generator, y: np.ndarray, h: float, init: str, fluct: float, wall_speed: float
+) -> np.ndarray:
+    """(n, 3) velocities: at rest or the linear profile u = wall_speed y / h, plus isotropic
+    Gaussian noise of standard deviation ``fluct`` (V) per component."""
+    v = rng.normal(0.0, fluct, (len(y), 3)) if fluct > 0 else np.zeros((len(y), 3))
+    if init == "linear":
+        v[:, 0] += wall_speed * np.clip(y / h, 0.0, 1.0)
+    return v
+
+
+def shear_cell(
+    n: int,
+    psi: float,
+    lx: float = 20.0,
+    lz: float = 10.0,
+    h: float = 18.0,
+    wall: str = "hex",
+    init: str = "rest",
+    init_fluct: float = 0.0,
+    wall_speed: float = 1.0,
+    seed: int = 0,
+    flat_walls: bool = True,
+) -> Scene:
+    """The paper's plane shear cell (PHYSICS.md): bumpy walls with tops at y = 0 and y = H, flat walls
+    at y = -1 and y = H + 1, flowing spheres placed between y = 0.5 and H - 0.5."""
+    rng = np.random.default_rng(seed)
+    if wall == "hex":
+        wxz = W.hex_wall_xz(psi, lx, lz)
+        bottom_xz, top_xz = wxz, wxz
+    else:
+        target = int(0.547 * lx * lz / (math.pi / 4.0))
+        bottom_xz = W.disordered_wall_xz(rng, lx, lz, target)
+        top_xz = W.disordered_wall_xz(rng, lx, lz, target)
+    walls = [np.column_stack([bottom_xz[:, 0], np.full(len(bottom_xz), -0.5), bottom_xz[:, 1]]),
+             np.column_stack([top_xz[:, 0], np.full(len(top_xz), h + 0.5), top_xz[:, 1]])]
+    y0 = 0.5 + LAYER_MARGIN
+    xf = place_flowing(rng, n, lx, h - 1.0 - 2 * LAYER_MARGIN, lz, y0, False)
+    vf = initial_velocities(rng, xf[:, 1], h, init, init_fluct, wall_speed)
+    xw = np.vstack(walls)
+    vw = np.zeros_like(xw)
+    vw[len(bottom_xz):, 0] = wall_speed
+    extra_b = W.accessible_extra_volume(bottom_xz, lx, lz)
+    extra_t = W.accessible_extra_volume(top_xz, lx, lz)
+    vol = lx * lz * h + extra_b + extra_t
+    return Scene(
+        name="shear",
+        box=(lx, h + 2.0, lz),
+        y_lo=-1.0,
+        y_hi=h + 1.0,
+        periodic_y=False,
+        flat_walls=flat_walls,
+        x=np.vstack([xf, xw]),
+        v=np.vstack([vf, vw]),
+        n_flow=n,
+        wall_id=np.concatenate([np.zeros(len(bottom_xz), int), np.ones(len(top_xz), int)]),
+        accessible_volume=vol,
+        info={"walls": [len(bottom_xz), len(top_xz)], "psi": psi, "H": h, "wall": wall,
+              "wall_speed": wall_speed},
+    )
+
+
+def binary_collision(partner: str, speed: float = 1.0, impact: float = 0.0, gap: float = 0.2,
+                     size: float = 8.0) -> Scene:
+    """Sphere 0 moving at ``speed`` along -y towards a partner ``gap`` (d) away, edge to edge.
+
+    partner: "sphere" (a free flowing sphere at rest), "wall_sphere" (fixed, infinite mass) or
+    "flat_wall" (the plane y = y_lo).  ``impact`` offsets sphere 0 along x (d).  The cell is a
+    size^3 box, periodic in x and z (and y, for "sphere" and "wall_sphere").
+    """
+    c = size / 2.0
+    if partner == "flat_wall":
+        x = np.array([[c + impact, 0.5 + gap, c]])
+        v = np.array([[0.0, -speed, 0.0]])
+        n_flow, wall_id, periodic_y, flat = 1, np.zeros(0, int), False, True
+    else:
+        x = np.array([[c + impact, c + 1.0 + gap, c], [c, c, c]])
+        v = np.array([[0.0, -speed, 0.0], [0.0, 0.0, 0.0]])
+        n_flow = 2 if partner == "sphere" else 1
+        wall_id = np.zeros(0 if partner == "sphere" else 1, int)
+        periodic_y, flat = True, False
+    return Scene("binary", (size, size, size), 0.0, size, periodic_y, flat, x, v, n_flow,
+                 wall_id, size**3, info={"partner": partner, "speed": speed})
+
+
+def periodic_box(n: int, phi: float, temperature: float = 1.0, seed: int = 0) -> Scene:
+    """N spheres in a periodic cube of side (n (pi/6) / phi)^(1/3) with Gaussian velocities of
+    temperature T (V^2, per component variance) and zero total momentum."""
+    rng = np.random.default_rng(seed)
+    side = (n * W.SPHERE_VOLUME / phi) ** (1.0 / 3.0)
+    x = place_flowing(rng, n, side, side, side, 0.0, True)
+    v = rng.normal(0.0, math.sqrt(temperature), (n, 3))
+    v -= v.mean(axis=0)
+    return Scene("box", (side, side, side), 0.0, side, True, False, x, v, n, np.zeros(0, int),
+                 side**3, info={"phi": phi, "temperature": temperature})

@@ -1,0 +1,264 @@
+"""The driver: parameters -> scene -> engine -> launches, with read-only observers on triggers.
+
+Schedule of :meth:`Simulation.run` (the driver owns it, as in HOOMD-blue):
+
+1. Before each launch, the state is kept in memory as the last good state.
+2. A launch runs ``min(run.steps_per_launch, steps left, steps to the next trigger)`` steps.
+3. After it: a neighbour-list overflow is handled (capacities grown, fields reallocated, the
+   interrupted step finished); any other guard writes the last good state to ``last_good.npz``
+   in the output folder and raises :class:`SimulationError` naming the step, sphere and cause.
+4. Observers whose interval divides the step count are called with the simulation; they read
+   snapshots and never change the state.
+5. A progress line (steps/s, simulated time, mean granular temperature) goes to stderr about once
+   a second when ``run.progress`` is on.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from typing import Callable
+
+import numpy as np
+
+from . import backend, engine as E, scenes
+from . import contact as C
+from .measure import mean_temperature
+from .params import Params
+
+GROWTH = 1.5
+"""Factor by which a capacity that overflowed is grown beyond the size the build needed."""
+
+
+class SimulationError(RuntimeError):
+    """A guard stopped the run: ``step`` (the step that failed), ``sphere``, ``cause``, ``value``;
+    ``saved`` is the path of the last good state, if one was written."""
+
+    def __init__(self, step: int, sphere: int, cause: str, value: float, saved: str | None):
+        self.step, self.sphere, self.cause, self.value, self.saved = step, sphere, cause, value, saved
+        where = f"; last good state saved to {saved}" if saved else ""
+        super().__init__(f"run stopped at step {step}: sphere {sphere}: {cause} "
+                         f"(value {value:.6g}){where}")
+
+
+def build_scene(p: Params) -> scenes.Scene:
+    """The NumPy scene for the validated parameters."""
+    s = p.scene
+    if s.kind == "shear":
+        return scenes.shear_cell(s.n, s.psi, s.lx, s.lz, s.h, s.wall, s.init, s.init_fluct,
+                                 s.wall_speed, s.seed, s.flat_walls)
+    if s.kind == "binary":
+        return scenes.binary_collision(s.partner, s.speed, s.impact)
+    return scenes.periodic_box(s.n, s.phi, s.temperature, s.seed)
+
+
+def derived_contact(p: Params) -> dict:
+    """Contact values the run uses, in the units of the README."""
+    g_pp, g_w = p.contact.damping()
+    tc = p.contact.contact_time()
+    return {
+        "gamma_n": g_pp,
+        "gamma_n_wall": g_w,
+        "t_c": tc,
+        "t_c_wall": C.contact_time(p.contact.kn, g_w, C.WALL_REDUCED_MASS),
+        "dt": p.time_step(),
+        "t_c_over_dt": tc / p.time_step(),
+        "dt_stability_bound": C.stable_dt_bound(p.contact.kn),
+        "e": p.contact.e,
+        "e_wall": p.contact.wall_restitution(),
+    }
+
+
+class Simulation:
+    """One run of one scene.  ``params`` are validated here, before any work."""
+
+    def __init__(self, params: Params, out: str | None = None):
+        self.params = params.validate()
+        self.out = out
+        r = params.run
+        self.backend = backend.init(r.arch, r.precision, r.threads)
+        self.scene = build_scene(params)
+        self.contact = derived_contact(params)
+        self.dt = self.contact["dt"]
+        self.mode = params.resolved_mode()
+        self.observers: list[tuple[int, Callable]] = []
+        self.timings = {"jit_s": 0.0, "run_s": 0.0, "steps": 0}
+        self.overflows = 0
+        self.capacities = (16, 48)
+        self.engine = self._new_engine(*self.capacities)
+        self.engine.load(self.scene.x, self.scene.v)
+        t0 = time.perf_counter()
+        self.engine.prime()
+        self.engine.advance(0)  # compiles the stepping kernel, so its JIT time is counted apart
+        self.timings["jit_s"] = time.perf_counter() - t0
+        self._raise_on_guard(self.snapshot())
+
+    # ------------------------------------------------------------------ engine
+    def _new_engine(self, cell_cap: int, row_cap: int) -> E.Engine:
+        g_pp, g_w = self.params.contact.damping()
+        return E.Engine(self.scene, self.params.contact.kn, g_pp, g_w, self.dt, self.params.run.skin,
+                        self.params.run.max_overlap, backend.dtype(self.params.run.precision),
+                        self.mode, cell_cap, row_cap)
+
+    def _grow(self) -> None:
+        """Reallocate with room for what the overflowing build needed, then finish its step."""
+        old = self.engine
+        need_cell, need_row = old.nl.need_cell[None], old.nl.need_row[None]
+        cell_cap = max(self.capacities[0], int(math.ceil(need_cell * GROWTH)))
+        row_cap = max(self.capacities[1], int(math.ceil(need_row * GROWTH)))
+        self.capacities = (cell_cap, row_cap)
+        self.overflows += 1
+        new = self._new_engine(cell_cap, row_cap)
+        new.load(old.positions(), old.velocities(), old.accelerations())
+        new.steps[None] = old.steps[None]
+        new.nl.builds[None] = old.nl.builds[None]
+        self.engine = new
+        new.finish_interrupted_step()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def step(self) -> int:
+        return int(self.engine.steps[None])
+
+    @property
+    def time(self) -> float:
+        return self.step * self.dt
+
+    def snapshot(self) -> dict:
+        """Copy of the state at a step boundary: x, v (n_all, 3), acc (n_flow, 3), step, time."""
+        return {"x": self.engine.positions(), "v": self.engine.velocities(),
+                "acc": self.engine.accelerations(), "step": self.step, "time": self.time}
+
+    def flowing(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities of the flowing spheres."""
+        n = self.scene.n_flow
+        return self.engine.positions()[:n], self.engine.velocities()[:n]
+
+    def mean_temperature(self) -> float:
+        x, v = self.flowing()
+        h = self.scene.info.get("H", self.scene.box[1])
+        return mean_temperature(x, v, h)
+
+    # ------------------------------------------------------------------ observers
+    def attach(self, every: int, fn: Callable[["Simulation"], None]) -> None:
+        """Call fn(sim) every ``every`` steps (fn must only read)."""
+        if every < 1:
+            raise ValueError(f"observer interval every = {every} must be >= 1")
+        self.observers.append((int(every), fn))
+
+    def _steps_to_trigger(self) -> int:
+        step = self.step
+        return min((every - step % every for every, _ in self.observers), default=10**18)
+
+    # ------------------------------------------------------------------ running
+    def run(self, steps: int | None = None) -> dict:
+        """Advance ``steps`` steps (default run.steps). Returns the timing summary."""
+        steps = self.params.run.steps if steps is None else int(steps)
+        target = self.step + steps
+        progress = Progress(self, target) if self.params.run.progress else None
+        while self.step < target:
+            good = self.snapshot()
+            chunk = min(self.params.run.steps_per_launch, target - self.step,
+                        self._steps_to_trigger())
+            t0 = time.perf_counter()
+            done = self.engine.advance(chunk)
+            self.timings["run_s"] += time.perf_counter() - t0
+            self.timings["steps"] += done
+            if self.engine.status[None] == E.OVERFLOW:
+                self.engine.status[None] = E.OK
+                self._grow()
+            self._raise_on_guard(good)
+            for every, fn in self.observers:
+                if self.step % every == 0:
+                    fn(self)
+            if progress:
+                progress.update()
+        if progress:
+            progress.close()
+        return self.timing_summary()
+
+    def _raise_on_guard(self, good: dict) -> None:
+        code = self.engine.status[None]
+        if code == E.OK:
+            return
+        saved = None
+        if self.out:
+            from .io import write_state
+
+            saved = os.path.join(self.out, "last_good.npz")
+            write_state(saved, self.state_arrays(good), self.meta())
+        raise SimulationError(self.step + 1, int(self.engine.err_index[None]),
+                              E.STATUS_TEXT.get(code, f"status {code}"),
+                              float(self.engine.err_value[None]), saved)
+
+    # ------------------------------------------------------------------ reporting
+    def state_arrays(self, snap: dict) -> dict:
+        sc = self.scene
+        return {"x": snap["x"], "v": snap["v"], "acc": snap["acc"], "step": snap["step"],
+                "time": snap["time"], "n_flow": sc.n_flow, "wall_id": sc.wall_id,
+                "box": np.array(sc.box), "y_lo": sc.y_lo}
+
+    def timing_summary(self) -> dict:
+        t = dict(self.timings)
+        t["steps_per_s"] = t["steps"] / t["run_s"] if t["run_s"] > 0 else float("nan")
+        t["particle_steps_per_s"] = t["steps_per_s"] * self.scene.n_flow
+        return t
+
+    def meta(self) -> dict:
+        from . import __version__
+        from .io import machine_info
+
+        sc = self.scene
+        return {
+            "version": __version__,
+            "params": self.params.to_dict(),
+            "contact": self.contact,
+            "scene": {"name": sc.name, "n_flow": sc.n_flow, "n_wall": sc.n_wall, "box": sc.box,
+                      "y_lo": sc.y_lo, "y_hi": sc.y_hi,
+                      "accessible_volume": sc.accessible_volume,
+                      "mean_volume_fraction": sc.mean_volume_fraction, **sc.info},
+            "backend": self.backend,
+            "mode": self.mode,
+            "neighbor_list": {"builds": int(self.engine.nl.builds[None]),
+                              "cell_capacity": self.capacities[0],
+                              "row_capacity": self.capacities[1], "overflows": self.overflows},
+            "step": self.step,
+            "time": self.time,
+            "timings": self.timing_summary(),
+            "machine": machine_info(),
+        }
+
+
+class Progress:
+    """A one-line progress report on stderr, refreshed about once a second."""
+
+    INTERVAL_S = 1.0
+
+    def __init__(self, sim: Simulation, target: int):
+        self.sim, self.target = sim, target
+        self.start_step, self.t0 = sim.step, time.perf_counter()
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def update(self, force: bool = False) -> None:
+        now = time.perf_counter()
+        if not force and now - self.last < self.INTERVAL_S:
+            return
+        self.last = now
+        sim = self.sim
+        done = sim.step - self.start_step
+        total = self.target - self.start_step
+        rate = done / max(now - self.t0, 1e-9)
+        eta = (self.target - sim.step) / rate if rate > 0 else float("inf")
+        line = (f"step {sim.step}/{self.target} ({100.0 * done / max(total, 1):3.0f}%) | "
+                f"{rate:,.0f} steps/s | t = {sim.time:.4g} d/V | "
+                f"T = {sim.mean_temperature():.4g} V^2 | ETA {eta:5.0f} s")
+        sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        self.update(force=True)
+        if self.tty:
+            sys.stderr.write("\n")

@@ -1,0 +1,134 @@
+"""Bumpy-wall geometry (NumPy only): wall-sphere lattices and the volume flowing spheres can reach.
+
+Coordinates follow ../shared/PHYSICS.md: x is the flow direction (periodic, length Lx), z the
+spanwise direction (periodic, length Lz), y the shear direction.  Wall spheres have diameter 1; the
+bottom layer has centres at y = -0.5 (so their tops are at y = 0) and the top layer at y = H + 0.5.
+
+Hexagonal lattice (paper Sec. II): neighbouring wall spheres are a = 2 sin(psi) apart centre to
+centre (edge gap l = a - 1).  A perfect hexagonal lattice does not tile an Lx x Lz periodic wall in
+general, so the lattice is fitted to it:
+
+* rows run along x with ``nx = floor(Lx / a)`` spheres a row, spaced ``sx = Lx / nx`` (>= a);
+* ``nz = round(Lz / (a sqrt(3)/2))`` rows, spaced ``sz = Lz / nz``;
+* row j is shifted along x by ``((j * (nz // 2)) mod nz) / nz * sx``: a half spacing on alternate
+  rows when nz is even (the exact hexagonal pattern), and the nearest periodic shift, k/nz of a
+  spacing with k = nz // 2, when nz is odd.
+
+This gives 17 x 10 = 170 spheres a wall at psi = pi/5 and 11 x 7 = 77 at psi = pi/3, the paper's
+340 and 154 in all.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+WALL_SPHERE_DIAMETER = 1.0
+FLOW_SPHERE_DIAMETER = 1.0
+
+
+@dataclass(frozen=True)
+class HexLattice:
+    """Fitted hexagonal lattice of one wall: counts, spacings (d) and row shifts (d)."""
+
+    nx: int
+    nz: int
+    sx: float
+    sz: float
+    shifts: np.ndarray  # (nz,) x-shift of each row
+
+    @property
+    def count(self) -> int:
+        return self.nx * self.nz
+
+
+def hex_lattice(psi: float, lx: float, lz: float) -> HexLattice:
+    """Fit the hexagonal array of bumpiness psi (rad) to an lx x lz periodic wall (see module doc)."""
+    a = 2.0 * math.sin(psi)
+    nx = max(1, int(math.floor(lx / a + 1e-9)))
+    nz = max(1, int(round(lz / (a * math.sqrt(3.0) / 2.0))))
+    sx, sz = lx / nx, lz / nz
+    k = nz // 2
+    shifts = np.array([((j * k) % nz) / nz * sx for j in range(nz)])
+    return HexLattice(nx, nz, sx, sz, shifts)
+
+
+def hex_wall_xz(psi: float, lx: float, lz: float) -> np.ndarray:
+    """(n, 2) x, z centres of one hexagonal wall layer, wrapped into [0, lx) x [0, lz)."""
+    lat = hex_lattice(psi, lx, lz)
+    i, j = np.meshgrid(np.arange(lat.nx), np.arange(lat.nz), indexing="xy")
+    x = (i + 0.25) * lat.sx + lat.shifts[j]
+    z = (j + 0.5) * lat.sz
+    return np.stack([np.mod(x, lx).ravel(), np.mod(z, lz).ravel()], axis=1)
+
+
+def disordered_wall_xz(
+    rng: np.random.Generator, lx: float, lz: float, target_count: int, max_tries: int = 200_000
+) -> np.ndarray:
+    """(n, 2) x, z centres of a seeded random monolayer (random sequential addition in the plane,
+    minimum centre distance 1) of up to ``target_count`` spheres glued to one wall.
+
+    The paper's disordered wall (after Silbert et al. 2001) is a random packing glued to the wall;
+    here it is a random monolayer at the same height as the ordered one, so the two walls differ only
+    in their order.  Random sequential addition of unit disks jams near an areal density of 0.547 x
+    (4/pi) per unit area, so the count actually placed can be lower than asked; it is returned.
+    """
+    pts: list[tuple[float, float]] = []
+    arr = np.empty((0, 2))
+    for _ in range(max_tries):
+        if len(pts) >= target_count:
+            break
+        p = rng.uniform((0.0, 0.0), (lx, lz))
+        if len(pts):
+            d = arr - p
+            d[:, 0] -= lx * np.round(d[:, 0] / lx)
+            d[:, 1] -= lz * np.round(d[:, 1] / lz)
+            if np.min(np.einsum("ij,ij->i", d, d)) < 1.0:
+                continue
+        pts.append((p[0], p[1]))
+        arr = np.array(pts)
+    return arr
+
+
+def _centre_height_field(wall_xz: np.ndarray, lx: float, lz: float, res: float, floor_y: float):
+    """Lowest height a flowing-sphere centre can take above each grid point of the bottom wall.
+
+    Grid points are cell centres of spacing ``res``; the wall spheres are centred at y = -0.5 and a
+    flowing centre must stay 1 away from each, and ``floor_y`` above the flat wall.
+    """
+    nx, nz = max(1, int(round(lx / res))), max(1, int(round(lz / res)))
+    gx = (np.arange(nx) + 0.5) * lx / nx
+    gz = (np.arange(nz) + 0.5) * lz / nz
+    xx, zz = np.meshgrid(gx, gz, indexing="ij")
+    h = np.full(xx.shape, floor_y)
+    reach = 0.5 * (WALL_SPHERE_DIAMETER + FLOW_SPHERE_DIAMETER)
+    for cx, cz in wall_xz:
+        dx = xx - cx
+        dx -= lx * np.round(dx / lx)
+        dz = zz - cz
+        dz -= lz * np.round(dz / lz)
+        r2 = dx * dx + dz * dz
+        inside = r2 < reach * reach
+        h[inside] = np.maximum(h[inside], -0.5 + np.sqrt(reach * reach - r2[inside]))
+    return h, lx / nx, lz / nz
+
+
+def accessible_extra_volume(
+    wall_xz: np.ndarray, lx: float, lz: float, res: float = 0.05, flat_gap: float = 0.5
+) -> float:
+    """Extra volume (d^3) that the gaps between one wall's spheres add to the cell.
+
+    The accessible volume of the cell is the volume open to flowing-sphere centres, widened by one
+    radius at each wall: ``V = integral over the wall of (y_c,max - y_c,min + 1) dx dz``.  With the
+    centres free between y = 0.5 and H - 0.5 on a flat-topped wall this is Lx Lz H; the gaps let
+    centres sink to h(x, z) < 0.5 (1 from every wall centre, and at least 0.5 above the flat wall at
+    y = -0.5 - flat_gap), which adds ``integral of max(0, 0.5 - h)`` per wall.  This reading of the
+    paper's "extra-space accessible to any flow particle" gives its mean volume fractions (0.450 at
+    psi = pi/5, 0.443 at psi = pi/3 for N = 3132); counting instead every material point a sphere
+    can cover gives 0.448 and 0.427.  Midpoint rule on a grid of spacing ``res``.
+    """
+    floor_y = -0.5 - flat_gap + 0.5 * FLOW_SPHERE_DIAMETER
+    h, dx, dz = _centre_height_field(wall_xz, lx, lz, res, floor_y)
+    return float(np.sum(np.maximum(0.0, 0.5 - h)) * dx * dz)
