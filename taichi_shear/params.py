@@ -173,6 +173,8 @@ class SceneParams:
                         doc="binary collision impact speed")
     impact: float = spec(0.0, float, lo=0.0, hi=1.0, hi_open=True, unit="d",
                          doc="binary collision impact parameter")
+    copies: int = spec(1, int, lo=1, hi=10_000,
+                       doc="binary: side-by-side collisions, their onsets spread over one step")
     phi: float = spec(0.3, float, lo=0.0, hi=0.6, lo_open=True, doc="box volume fraction")
     temperature: float = spec(1.0, float, lo=0.0, hi=100.0, lo_open=True, unit="V^2",
                               doc="box initial granular temperature")

@@ -208,27 +208,38 @@ def shear_cell(
     )
 
 
-def binary_collision(partner: str, speed: float = 1.0, impact: float = 0.0, gap: float = 0.2,
-                     size: float = 8.0) -> Scene:
-    """Sphere 0 moving at ``speed`` along -y towards a partner ``gap`` (d) away, edge to edge.
+def binary_collision(partner: str, speed: float = 1.0, impact: float = 0.0, gap: float = 0.01,
+                     copies: int = 1, phase_span: float = 0.0, size: float = 8.0) -> Scene:
+    """``copies`` independent head-on collisions side by side along x (3 d apart).
 
-    partner: "sphere" (a free flowing sphere at rest), "wall_sphere" (fixed, infinite mass) or
-    "flat_wall" (the plane y = y_lo).  ``impact`` offsets sphere 0 along x (d).  The cell is a
-    size^3 box, periodic in x and z (and y, for "sphere" and "wall_sphere").
+    In each, a flowing sphere moving at ``speed`` along -y meets its partner after an edge-to-edge
+    gap of ``gap + k phase_span / copies`` (d), k = 0..copies-1: with phase_span = speed dt the
+    onsets of contact sample every phase of the time step evenly.  partner: "sphere" (a free
+    flowing sphere at rest), "wall_sphere" (fixed, infinite mass) or "flat_wall" (the plane
+    y = y_lo).  ``impact`` offsets the moving sphere along x (d).  Flowing spheres come first:
+    movers 0..copies-1, then (for "sphere") their partners.
     """
+    lx = max(size, 3.0 * copies)
+    cx = (np.arange(copies) + 0.5) * lx / copies
+    gaps = gap + np.arange(copies) * phase_span / copies
     c = size / 2.0
+    movers_v = np.tile([0.0, -speed, 0.0], (copies, 1))
     if partner == "flat_wall":
-        x = np.array([[c + impact, 0.5 + gap, c]])
-        v = np.array([[0.0, -speed, 0.0]])
-        n_flow, wall_id, periodic_y, flat = 1, np.zeros(0, int), False, True
+        x = np.column_stack([cx + impact, 0.5 + gaps, np.full(copies, c)])
+        v = movers_v
+        n_flow, wall_id, periodic_y, flat = copies, np.zeros(0, int), False, True
     else:
-        x = np.array([[c + impact, c + 1.0 + gap, c], [c, c, c]])
-        v = np.array([[0.0, -speed, 0.0], [0.0, 0.0, 0.0]])
-        n_flow = 2 if partner == "sphere" else 1
-        wall_id = np.zeros(0 if partner == "sphere" else 1, int)
+        movers = np.column_stack([cx + impact, c + 1.0 + gaps, np.full(copies, c)])
+        partners = np.column_stack([cx, np.full(copies, c), np.full(copies, c)])
+        x = np.vstack([movers, partners])
+        v = np.vstack([movers_v, np.zeros((copies, 3))])
+        n_flow = 2 * copies if partner == "sphere" else copies
+        wall_id = np.zeros(0 if partner == "sphere" else copies, int)
         periodic_y, flat = True, False
-    return Scene("binary", (size, size, size), 0.0, size, periodic_y, flat, x, v, n_flow,
-                 wall_id, size**3, info={"partner": partner, "speed": speed})
+    x[:, 0] %= lx
+    return Scene("binary", (lx, size, size), 0.0, size, periodic_y, flat, x, v, n_flow,
+                 wall_id, lx * size * size,
+                 info={"partner": partner, "speed": speed, "copies": copies})
 
 
 def periodic_box(n: int, phi: float, temperature: float = 1.0, seed: int = 0) -> Scene:

@@ -50,7 +50,8 @@ def build_scene(p: Params) -> scenes.Scene:
         return scenes.shear_cell(s.n, s.psi, s.lx, s.lz, s.h, s.wall, s.init, s.init_fluct,
                                  s.wall_speed, s.seed, s.flat_walls)
     if s.kind == "binary":
-        return scenes.binary_collision(s.partner, s.speed, s.impact)
+        return scenes.binary_collision(s.partner, s.speed, s.impact, copies=s.copies,
+                                       phase_span=s.speed * p.time_step())
     return scenes.periodic_box(s.n, s.phi, s.temperature, s.seed)
 
 
@@ -118,6 +119,13 @@ class Simulation:
         new.finish_interrupted_step()
 
     # ------------------------------------------------------------------ state
+    def set_state(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Replace positions and velocities (n_all, 3) at a step boundary and recompute the
+        list and accelerations (wall spheres keep the velocities given here)."""
+        self.engine.load(np.asarray(x, float), np.asarray(v, float))
+        self.engine.prime()
+        self._raise_on_guard(self.snapshot())
+
     @property
     def step(self) -> int:
         return int(self.engine.steps[None])

@@ -1,0 +1,1 @@
+"""Headless pictures of the shear cell and its profiles (no display needed: matplotlib's Agg)."""

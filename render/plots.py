@@ -1,0 +1,35 @@
+"""Matplotlib figures, drawn off-screen with the Agg backend."""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_run(path: str, profile, x: np.ndarray, v: np.ndarray, scene) -> None:
+    """One PNG: a side view of the cell (x-y, spheres coloured by x-velocity) beside the
+    time-averaged profiles of u (V) and T (V^2) across the gap."""
+    h = scene.info["H"]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), gridspec_kw={"width_ratios": [2.2, 1, 1]})
+    ax = axes[0]
+    sc = ax.scatter(x[:, 0], x[:, 1], c=v[:, 0], s=6, cmap="viridis", vmin=0.0,
+                    vmax=max(1.0, scene.info.get("wall_speed", 1.0)))
+    walls = scene.x[scene.n_flow:]
+    ax.scatter(walls[:, 0], walls[:, 1], s=6, c="0.5")
+    ax.set(xlim=(0, scene.box[0]), ylim=(scene.y_lo, scene.y_hi), aspect="equal",
+           xlabel="x / d", ylabel="y / d", title=f"side view, N = {scene.n_flow}")
+    fig.colorbar(sc, ax=ax, label="$v_x$ / V", shrink=0.8)
+    axes[1].plot(profile.u, profile.y, "o-")
+    axes[1].set(xlabel="u / V", ylabel="y / d", ylim=(0, h), title="mean velocity")
+    axes[2].plot(profile.T, profile.y, "o-", color="C3")
+    axes[2].set(xlabel="T / V$^2$", ylim=(0, h), title="granular temperature")
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)

@@ -1,0 +1,88 @@
+"""Command line: ``taichi-shear run|bench|params``.
+
+``taichi-shear run [SCENE.toml] [--name value ...]`` runs a scene file (optional) with overrides,
+one flag per parameter (``taichi-shear params`` lists them), and writes into ``--out``:
+summary.json, final_state.npz, final_state.xyz, profile.csv, profile.npz and profile.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from .params import ParameterError, Params, apply_overrides, describe, field_index, load_toml
+
+
+def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=prog, description=description,
+                                 epilog="Parameters (flag = --name):\n" + describe(),
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scene_file", nargs="?", help="TOML scene file ([scene], [contact], [run])")
+    for name, (sec, f) in field_index().items():
+        ap.add_argument(f"--{name}", f"--{sec}.{name}", dest=f"p_{name}", default=None,
+                        metavar="VALUE", help=argparse.SUPPRESS)
+    return ap
+
+
+def params_from_args(args: argparse.Namespace) -> Params:
+    p = load_toml(args.scene_file) if args.scene_file else Params()
+    overrides = {k[2:]: v for k, v in vars(args).items() if k.startswith("p_") and v is not None}
+    return apply_overrides(p, overrides).validate()
+
+
+def cmd_run(argv: list[str]) -> int:
+    ap = _param_parser("taichi-shear run", "Run a DEM simulation and write its outputs.")
+    args = ap.parse_args(argv)
+    try:
+        p = params_from_args(args)
+    except (ParameterError, OSError) as exc:
+        print(f"taichi-shear: error: {exc}", file=sys.stderr)
+        return 2
+    from .runner import run_job
+    from .simulation import SimulationError
+
+    try:
+        summary = run_job(p)
+    except SimulationError as exc:
+        print(f"taichi-shear: {exc}", file=sys.stderr)
+        return 3
+    t = summary["timings"]
+    print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({t['steps_per_s']:,.0f} steps/s, "
+          f"JIT {t['jit_s']:.2f} s); outputs in {p.run.out}")
+    return 0
+
+
+def cmd_params(argv: list[str]) -> int:
+    print(describe())
+    return 0
+
+
+def cmd_bench(argv: list[str]) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(argv)
+
+
+COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        print("usage: taichi-shear {run,bench,params} ...\n"
+              "  run     run a simulation (taichi-shear run --help)\n"
+              "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
+              "  params  list every parameter with its default, range and unit",
+              file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
+        return 0 if argv and argv[0] in ("-h", "--help") else 2
+    t0 = time.perf_counter()
+    rc = COMMANDS[argv[0]](argv[1:])
+    if os.environ.get("TAICHI_SHEAR_TIMING"):
+        print(f"[{argv[0]} took {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,65 @@
+"""The Verlet list equals the brute-force O(N^2) pair set, on dense random configurations that
+cross the periodic boundaries and in the sheared cell (walls included), in both stepping modes."""
+
+import numpy as np
+import pytest
+from conftest import make_sim
+
+from taichi_shear.neighbors import brute_force_pairs
+
+
+def random_dense(rng, n, side, min_dist):
+    """Random sequential addition with a minimum distance below 1 (the spheres overlap: the list
+    must not care), uniform over the whole periodic box, so many pairs straddle its faces."""
+    pts = []
+    while len(pts) < n:
+        p = rng.uniform(0, side, 3)
+        if pts:
+            d = np.array(pts) - p
+            d -= side * np.round(d / side)
+            if np.min(np.einsum("ij,ij->i", d, d)) < min_dist**2:
+                continue
+        pts.append(p)
+    return np.array(pts)
+
+
+def listed_pairs(sim):
+    nl = sim.engine.nl
+    count, nbr = nl.count.to_numpy(), nl.nbr.to_numpy()
+    return {(i, int(j)) for i in range(sim.scene.n_flow) for j in nbr[i, : count[i]]}
+
+
+def expected(sim, x):
+    sc = sim.scene
+    pairs = brute_force_pairs(x, sc.n_flow, sc.box, 1.0 + sim.params.run.skin, sc.periodic_y)
+    if sim.mode == "serial":  # half list: each flowing pair once, in the row of its lower index
+        pairs = {(i, j) for i, j in pairs if j > i}
+    return pairs
+
+
+@pytest.mark.parametrize("mode", ["serial", "parallel"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_list_matches_brute_force_dense_periodic(mode, seed):
+    sim = make_sim({"kind": "box", "n": 600, "phi": 0.55, "seed": seed},
+                   run={"mode": mode, "max_overlap": 0.45, "skin": 0.1})
+    side = sim.scene.box[0]
+    x = random_dense(np.random.default_rng(seed), 600, side, 0.6)
+    sim.set_state(x, np.zeros_like(x))
+    got, want = listed_pairs(sim), expected(sim, x)
+    assert len(want) > 600 * 2.5  # dense: many neighbours each
+    # pairs across a face: the minimum image differs from the plain difference
+    cross = sum(1 for i, j in want if np.any(np.abs(x[i] - x[j]) > side / 2))
+    assert cross > 100
+    assert got == want
+
+
+@pytest.mark.parametrize("mode", ["serial", "parallel"])
+def test_list_matches_brute_force_shear_cell(mode):
+    sim = make_sim({"n": 500, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear",
+                    "init_fluct": 0.2}, run={"mode": mode})
+    sim.run(3000)
+    sim.engine.prime()  # rebuild now, then compare with the current positions
+    x = sim.engine.positions()
+    got, want = listed_pairs(sim), expected(sim, x)
+    assert any(j >= sim.scene.n_flow for _, j in want)  # wall spheres are listed
+    assert got == want
