@@ -6,7 +6,7 @@ Importing the package neither initialises Taichi nor allocates fields; :class:`S
 
 __version__ = "0.1.0"
 
-from .params import Params, ParameterError, load_toml  # noqa: E402,F401
+from .params import ParameterError, Params, load_toml  # noqa: E402,F401
 
 
 def __getattr__(name):

@@ -29,7 +29,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
         raise ValueError(f"run.precision = {precision!r} is not one of {tuple(PRECISIONS)}")
     want = {"arch": arch, "precision": precision, "threads": int(threads),
             "offline_cache": bool(offline_cache), "debug": bool(debug)}
-    if _current == want:
+    if _current is not None and all(_current[k] == v for k, v in want.items()):
         return _current
     ti_arch = {"cpu": ti.cpu, "gpu": ti.gpu, "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
     ti.init(

@@ -20,7 +20,7 @@ def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
                                  epilog="Parameters (flag = --name):\n" + describe(),
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scene_file", nargs="?", help="TOML scene file ([scene], [contact], [run])")
-    for name, (sec, f) in field_index().items():
+    for name, (sec, _field) in field_index().items():
         ap.add_argument(f"--{name}", f"--{sec}.{name}", dest=f"p_{name}", default=None,
                         metavar="VALUE", help=argparse.SUPPRESS)
     return ap

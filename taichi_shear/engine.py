@@ -178,7 +178,8 @@ class Engine:
     @ti.func
     def pair_force(self, i, j, xi, vi, react: ti.template()):
         """Contact force on flowing sphere i (position xi, predicted velocity vi) from sphere j;
-        zero when they do not touch.  With ``react`` the reaction is added to a flowing j."""
+        zero when they do not touch.  With ``react`` (half list) f is also added to ``frc[i]``
+        and -f to ``frc[j]`` of a flowing j."""
         f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
         d = displacement(xi, self.x[j], self.box, self.periodic_y)
         r2 = d.norm_sqr()
@@ -192,19 +193,33 @@ class Engine:
             vn = (vi - self.predicted_velocity(j)).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
             if ti.static(react):
+                self.frc[i] += f
                 if j < self.n_flow:
                     self.frc[j] -= f
         return f
 
     @ti.func
+    def flat_force_vector(self, i):
+        return ti.Vector([0.0, self.flat_wall_force(self.x[i][1], self.predicted_velocity(i)[1]),
+                          0.0], dt=self.dtype)
+
+    @ti.func
     def row_force(self, i):
-        """Force on flowing sphere i from the flat walls and its row of the list.  With the half
-        list (serial mode) the reaction -f_ij goes to sphere j; in parallel it would race."""
+        """Full list: the force on flowing sphere i from the flat walls and its row."""
         xi, vi = self.x[i], self.predicted_velocity(i)
-        f = ti.Vector([0.0, self.flat_wall_force(xi[1], vi[1]), 0.0], dt=self.dtype)
+        f = self.flat_force_vector(i)
         for m in range(self.nl.count[i]):
-            f += self.pair_force(i, self.nl.nbr[i, m], xi, vi, self.mode == "serial")
+            f += self.pair_force(i, self.nl.nbr[i, m], xi, vi, False)
         return f
+
+    @ti.func
+    def row_force_half(self, i):
+        """Half list (serial only): add f_ij to i and -f_ij to j in ``frc``, straight into the
+        fields.  Sphere i then receives its terms in the same order as with the full list (flat
+        walls, then partners by increasing index), so both modes give the same numbers."""
+        xi, vi = self.x[i], self.predicted_velocity(i)
+        for m in range(self.nl.count[i]):
+            self.pair_force(i, self.nl.nbr[i, m], xi, vi, True)
 
     @ti.func
     def kick_one(self, i):
@@ -212,17 +227,13 @@ class Engine:
         self.acc[i] = a
         self.v[i] += self.half_dt * a
 
-    @ti.func
-    def zero_force(self, i):
-        self.frc[i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
-
     # ------------------------------------------------------------------ serial stages
     @ti.func
     def forces_serial(self):
         for i in range(self.n_flow):
-            self.zero_force(i)
+            self.frc[i] = self.flat_force_vector(i)
         for i in range(self.n_flow):
-            self.frc[i] += self.row_force(i)
+            self.row_force_half(i)
 
     @ti.func
     def rebuild_serial(self):

@@ -251,7 +251,7 @@ class Params:
         return "serial" if (self.run.arch == "cpu" and self.run.threads == 1) else "parallel"
 
     # ------------------------------------------------------------------ validation
-    def validate(self) -> "Params":
+    def validate(self) -> Params:
         """Check every field and the cross-field constraints; raise ParameterError on the first
         bad value.  Returns self."""
         for sec_name in SECTIONS:
@@ -289,8 +289,8 @@ class Params:
                     raise ParameterError(
                         f"{name} = {length:g} is below 3 neighbour-list radii; allowed: "
                         f">= {3 * r_list:g} d")
-            free_h = s.h - 1.0 - 2 * scenes.LAYER_MARGIN
-            cap = scenes.lattice_capacity(s.lx, max(free_h, 0.0), s.lz, False) if free_h >= 0 else 0
+            free_h = s.h - 1.0
+            cap = scenes.lattice_capacity(s.lx, free_h, s.lz, False)
             if s.n > cap:
                 raise ParameterError(
                     f"scene.n = {s.n} is more than fit between the walls of this cell: allowed "
@@ -315,7 +315,7 @@ class Params:
         return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Params":
+    def from_dict(cls, data: dict) -> Params:
         """Build from nested dicts; unknown sections or keys are errors."""
         p = cls()
         for sec_name, values in data.items():

@@ -22,10 +22,6 @@ import numpy as np
 from . import walls as W
 from .space import displacement_np
 
-LAYER_MARGIN = 0.05
-"""Distance (d) kept between the outermost lattice layers and the free region's faces, so the
-jitter cannot push a sphere into a wall."""
-
 MAX_JITTER = 0.1
 """Largest random displacement (d) of a lattice site."""
 
@@ -112,27 +108,44 @@ def lattice_capacity(lx: float, ly: float, lz: float, periodic_y: bool) -> int:
 
 
 def place_flowing(
-    rng: np.random.Generator, n: int, lx: float, ly: float, lz: float, y0: float, periodic_y: bool
+    rng: np.random.Generator, n: int, lx: float, ly: float, lz: float, y0: float, periodic_y: bool,
+    obstacles: np.ndarray | None = None, box=None, tries: int = 20,
 ) -> np.ndarray:
     """(n, 3) non-overlapping centres in the free region (see module doc); raises ValueError when
-    n spheres do not fit."""
+    n spheres do not fit.  ``obstacles`` (m, 3), e.g. wall spheres, must stay 1 away: a jitter that
+    comes closer is drawn again (up to ``tries`` times, then the bare lattice site is kept, which
+    the caller places 1 away from every obstacle)."""
     if n == 0:
         return np.zeros((0, 3))
     sites, nn = _lattice(lx, ly, lz, y0, periodic_y, n)
     if nn < 1.0:
         raise ValueError(f"{n} spheres do not fit in the free region (lattice spacing {nn:.3f} < 1)")
-    pick = np.sort(rng.choice(len(sites), n, replace=False))
-    p = sites[pick]
+    p = sites[np.sort(rng.choice(len(sites), n, replace=False))]
     amp = min(MAX_JITTER, 0.5 * (nn - 1.0))
-    if amp > 0:
-        u = rng.normal(size=(n, 3))
+    todo = np.arange(n)
+    base = p.copy()
+    for _ in range(tries if amp > 0 else 0):
+        u = rng.normal(size=(len(todo), 3))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
-        p = p + u * amp * rng.uniform(size=(n, 1)) ** (1.0 / 3.0)
+        p[todo] = base[todo] + u * amp * rng.uniform(size=(len(todo), 1)) ** (1.0 / 3.0)
+        if obstacles is None or len(obstacles) == 0:
+            break
+        close = np.array([_near_any(p[i], obstacles, box) for i in todo], dtype=bool)
+        todo = todo[close]
+        if len(todo) == 0:
+            break
+    else:
+        p[todo] = base[todo]
     p[:, 0] %= lx
     p[:, 2] %= lz
     if periodic_y:
         p[:, 1] = y0 + (p[:, 1] - y0) % ly
     return p
+
+
+def _near_any(c: np.ndarray, others: np.ndarray, box) -> bool:
+    d = displacement_np(c, others, box, False)
+    return bool(np.min(np.einsum("ij,ij->i", d, d)) < 1.0)
 
 
 def min_distance(x: np.ndarray, box, periodic_y: bool, n_first: int | None = None) -> float:
@@ -182,10 +195,12 @@ def shear_cell(
         top_xz = W.disordered_wall_xz(rng, lx, lz, target)
     walls = [np.column_stack([bottom_xz[:, 0], np.full(len(bottom_xz), -0.5), bottom_xz[:, 1]]),
              np.column_stack([top_xz[:, 0], np.full(len(top_xz), h + 0.5), top_xz[:, 1]])]
-    y0 = 0.5 + LAYER_MARGIN
-    xf = place_flowing(rng, n, lx, h - 1.0 - 2 * LAYER_MARGIN, lz, y0, False)
-    vf = initial_velocities(rng, xf[:, 1], h, init, init_fluct, wall_speed)
+    # outer layers touch the wall tops; the jitter may push a sphere into the gaps between wall
+    # spheres (so the moving wall can set a packing at rest in motion), never into a wall sphere
     xw = np.vstack(walls)
+    xf = place_flowing(rng, n, lx, h - 1.0, lz, 0.5, False, obstacles=xw,
+                       box=(lx, h + 2.0, lz))
+    vf = initial_velocities(rng, xf[:, 1], h, init, init_fluct, wall_speed)
     vw = np.zeros_like(xw)
     vw[len(bottom_xz):, 0] = wall_speed
     extra_b = W.accessible_extra_volume(bottom_xz, lx, lz)

@@ -19,12 +19,13 @@ import math
 import os
 import sys
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
-from . import backend, engine as E, scenes
+from . import backend, scenes
 from . import contact as C
+from . import engine as E
 from .measure import mean_temperature
 from .params import Params
 
@@ -150,7 +151,7 @@ class Simulation:
         return mean_temperature(x, v, h)
 
     # ------------------------------------------------------------------ observers
-    def attach(self, every: int, fn: Callable[["Simulation"], None]) -> None:
+    def attach(self, every: int, fn: Callable[[Simulation], None]) -> None:
         """Call fn(sim) every ``every`` steps (fn must only read)."""
         if every < 1:
             raise ValueError(f"observer interval every = {every} must be >= 1")

@@ -1,0 +1,53 @@
+"""``taichi-shear run`` end to end: outputs written and readable, bad input refused up front."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from taichi_shear.io import read_state, read_xyz
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+QUICK = os.path.join(HERE, "..", "examples", "quick_shear.toml")
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "taichi_shear.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def test_run_writes_all_outputs(tmp_path):
+    out = tmp_path / "run"
+    r = run_cli("run", QUICK, "--steps", "3000", "--sample_every", "500", "--out", str(out),
+                "--n", "1500")
+    assert r.returncode == 0, r.stderr
+    assert "steps/s" in r.stderr  # progress line
+    for name in ("summary.json", "final_state.npz", "final_state.xyz", "profile.csv",
+                 "profile.npz", "profile.png"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["step"] == 3000
+    assert summary["contact"]["t_c_over_dt"] == 30.0
+    assert summary["contact"]["e_wall"] > summary["contact"]["e"]
+    assert summary["scene"]["n_wall"] == 340
+    assert summary["timings"]["steps_per_s"] > 0
+    state, meta = read_state(str(out / "final_state.npz"))
+    species, x, v, comment = read_xyz(str(out / "final_state.xyz"))
+    assert np.allclose(x, state["x"]) and np.allclose(v, state["v"])
+    assert (species == "F").sum() == 1500 and (species == "T").sum() == 170
+    assert 'Lattice="20 0 0 0 20 0 0 0 10"' in comment
+    prof = np.genfromtxt(out / "profile.csv", delimiter=",", names=True, skip_header=1)
+    assert len(prof) == 20 and np.all(np.isfinite(prof["u"]))
+    assert not [f for f in os.listdir(out) if f.startswith(".tmp")]  # no half-written files
+
+
+def test_bad_input_is_refused_before_any_work(tmp_path):
+    out = tmp_path / "never"
+    r = run_cli("run", "--e", "1.5", "--out", str(out))
+    assert r.returncode == 2
+    assert "contact.e = 1.5" in r.stderr and "(0, 1]" in r.stderr
+    assert not out.exists()
+    r = run_cli("run", "--colour", "red")
+    assert r.returncode != 0

@@ -1,0 +1,77 @@
+"""Wall lattices and the accessible mean volume fraction of the paper's cells."""
+
+import math
+
+import numpy as np
+import pytest
+
+from taichi_shear import scenes, walls
+
+
+@pytest.mark.parametrize("psi, per_wall, nu_paper", [(math.pi / 5, 170, 0.45),
+                                                     (math.pi / 3, 77, 0.44)])
+def test_wall_counts_and_mean_volume_fraction(psi, per_wall, nu_paper):
+    sc = scenes.shear_cell(3132, psi, seed=0)
+    assert sc.info["walls"] == [per_wall, per_wall]
+    assert sc.n_wall == 2 * per_wall
+    assert abs(sc.mean_volume_fraction - nu_paper) < 0.01
+
+
+@pytest.mark.parametrize("psi", [math.pi / 5, math.pi / 3, 0.9])
+def test_lattice_tiles_the_periodic_wall(psi):
+    """Nearest wall-sphere distances, across the periodic faces too, are close to the ideal
+    hexagonal spacing a = 2 sin(psi): no seam where the lattice wraps."""
+    lx, lz = 20.0, 10.0
+    xz = walls.hex_wall_xz(psi, lx, lz)
+    d = xz[:, None, :] - xz[None, :, :]
+    d[..., 0] -= lx * np.round(d[..., 0] / lx)
+    d[..., 1] -= lz * np.round(d[..., 1] / lz)
+    r = np.sqrt((d**2).sum(-1))
+    np.fill_diagonal(r, np.inf)
+    nearest = r.min(axis=1)
+    a = 2 * math.sin(psi)
+    assert np.ptp(nearest) < 1e-9  # every sphere sees the same nearest distance
+    assert 0.9 * a < nearest[0] < 1.1 * a
+
+
+def test_accessible_volume_flat_limit_and_resolution():
+    """Without gaps (touching wall spheres in a dense square-free limit the extra is small) and,
+    for the paper's walls, the grid result is converged at the default resolution."""
+    xz = walls.hex_wall_xz(math.pi / 5, 20.0, 10.0)
+    coarse = walls.accessible_extra_volume(xz, 20.0, 10.0, res=0.05)
+    fine = walls.accessible_extra_volume(xz, 20.0, 10.0, res=0.02)
+    assert coarse == pytest.approx(fine, rel=1e-3)
+    # a flat wall (no wall spheres, centres stop 0.5 above the flat wall at y = -1): centres reach
+    # y = -0.5, so the gap region adds exactly one unit of height over the wall's area
+    empty = walls.accessible_extra_volume(np.zeros((0, 2)), 20.0, 10.0)
+    assert empty == pytest.approx(20.0 * 10.0 * 1.0)
+
+
+def test_initial_placement_has_no_overlap():
+    for psi in (math.pi / 5, math.pi / 3):
+        sc = scenes.shear_cell(3132, psi, seed=2)
+        assert scenes.min_distance(sc.x, sc.box, False, sc.n_flow) >= 1.0
+        y = sc.x[: sc.n_flow, 1]
+        # the outer layers may sink into the gaps between wall spheres, never below the flat walls
+        assert y.min() >= sc.y_lo + 0.5 and y.max() <= sc.y_hi - 0.5
+        assert y.min() < 0.5 and y.max() > sc.info["H"] - 0.5
+    box = scenes.periodic_box(500, 0.5, seed=1)
+    assert scenes.min_distance(box.x, box.box, True) >= 1.0
+
+
+def test_seeded_placement_is_reproducible():
+    a = scenes.shear_cell(500, math.pi / 5, lx=10, lz=6, h=8, seed=7, init="linear",
+                          init_fluct=0.1)
+    b = scenes.shear_cell(500, math.pi / 5, lx=10, lz=6, h=8, seed=7, init="linear",
+                          init_fluct=0.1)
+    c = scenes.shear_cell(500, math.pi / 5, lx=10, lz=6, h=8, seed=8)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_disordered_wall_is_random_monolayer():
+    sc = scenes.shear_cell(3132, math.pi / 5, wall="disordered", seed=3)
+    bottom = sc.x[sc.n_flow:][sc.wall_id == 0]
+    assert len(bottom) > 100
+    assert scenes.min_distance(bottom, sc.box, False) >= 1.0 - 1e-12
+    assert 0.3 < sc.mean_volume_fraction < 0.5

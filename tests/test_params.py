@@ -1,0 +1,77 @@
+"""Every bad parameter is rejected before any work, with an error naming it and its range."""
+
+import math
+
+import pytest
+
+from taichi_shear.params import ParameterError, Params, apply_overrides, load_toml, parse_angle
+
+BAD = [
+    ({"contact": {"e": 0.0}}, "contact.e", "(0, 1]"),
+    ({"contact": {"e": 1.2}}, "contact.e", "(0, 1]"),
+    ({"contact": {"e_wall": -0.1}}, "contact.e_wall", "(0, 1]"),
+    ({"contact": {"kn": 0.0}}, "contact.kn", "(0, inf)"),
+    ({"scene": {"psi": 0.0}}, "scene.psi", "(0, pi/2)"),
+    ({"scene": {"psi": "pi/2"}}, "scene.psi", "(0, pi/2)"),
+    ({"scene": {"psi": 2.0}}, "scene.psi", "(0, pi/2)"),
+    ({"scene": {"n": 6000}}, "scene.n", "more than fit between the walls"),
+    ({"scene": {"n": -1}}, "scene.n", "[0, "),
+    ({"scene": {"n": 3132.0}}, "scene.n", "integer"),
+    ({"scene": {"kind": "couette"}}, "scene.kind", "one of"),
+    ({"scene": {"h": 0.5}}, "scene.h", "[1, inf)"),
+    ({"scene": {"lx": 2.0}}, "scene.lx", ">= 3.18"),
+    ({"scene": {"kind": "box", "n": 5, "phi": 0.3}}, "scene.n", "3 neighbour-list radii"),
+    ({"scene": {"flat_walls": "yes"}}, "scene.flat_walls", "boolean"),
+    ({"run": {"steps_per_contact": 4.0}}, "run.steps_per_contact", "stability bound"),
+    ({"run": {"dt": 0.001}}, "run.dt", "stability bound"),
+    ({"run": {"skin": 0.0}}, "run.skin", "(0, 0.5]"),
+    ({"run": {"precision": "f16"}}, "run.precision", "one of"),
+    ({"run": {"arch": "tpu"}}, "run.arch", "one of"),
+    ({"run": {"threads": 0}}, "run.threads", "[1, 1024]"),
+    ({"run": {"mode": "serial", "arch": "gpu"}}, "run.mode", "CPU only"),
+    ({"run": {"steps": "many"}}, "run.steps", "integer"),
+    ({"run": {"bogus": 1}}, "run.bogus", "allowed:"),
+    ({"physics": {}}, "[physics]", "allowed:"),
+]
+
+
+@pytest.mark.parametrize("data, name, allowed", BAD)
+def test_bad_parameter_is_named_with_its_range(data, name, allowed):
+    with pytest.raises(ParameterError) as info:
+        Params.from_dict(data).validate()
+    msg = str(info.value)
+    assert name in msg and allowed in msg, msg
+
+
+def test_defaults_are_the_paper_cell():
+    p = Params().validate()
+    assert p.scene.n == 3132 and p.scene.psi == pytest.approx(math.pi / 5)
+    assert p.contact.kn == 2e5 and p.contact.e == 0.7
+    assert p.contact.contact_time() / p.time_step() == pytest.approx(30.0)
+
+
+def test_angles():
+    assert parse_angle("pi/5", "x") == pytest.approx(math.pi / 5)
+    assert parse_angle("2pi/5", "x") == pytest.approx(2 * math.pi / 5)
+    assert parse_angle("0.2 pi", "x") == pytest.approx(0.2 * math.pi)
+    assert parse_angle(0.5, "x") == 0.5
+    with pytest.raises(ParameterError):
+        parse_angle("half", "scene.psi")
+
+
+def test_toml_and_overrides(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('[scene]\npsi = "pi/3"\nn = 1000\n[contact]\ne = 0.8\n[run]\nsteps = 10\n')
+    p = load_toml(str(f))
+    apply_overrides(p, {"e": "0.92", "run.steps": "200", "flat_walls": "false"})
+    p.validate()
+    assert p.scene.psi == pytest.approx(math.pi / 3) and p.scene.n == 1000
+    assert p.contact.e == 0.92 and p.run.steps == 200 and p.scene.flat_walls is False
+    with pytest.raises(ParameterError, match="unknown parameter"):
+        apply_overrides(p, {"colour": "red"})
+    with pytest.raises(ParameterError, match="contact.e"):
+        apply_overrides(p, {"e": "high"}).validate()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scene\n")
+    with pytest.raises(ParameterError, match="not valid TOML"):
+        load_toml(str(bad))
