@@ -73,7 +73,6 @@ class Engine:
         max_overlap: float,
         dtype=ti.f64,
         mode: str = "serial",
-        cell_capacity: int = 16,
         row_capacity: int = 48,
     ):
         if mode not in MODES:
@@ -95,7 +94,7 @@ class Engine:
         self.flat_walls = bool(scene.flat_walls)
         self.y_lo, self.y_hi = float(scene.y_lo), float(scene.y_hi)
         self.box = ti.Vector(list(scene.box), dt=dtype)
-        self.cell_capacity, self.row_capacity = cell_capacity, row_capacity
+        self.row_capacity = row_capacity
         n = max(1, self.n_all)
         self.x = ti.Vector.field(3, dtype, n)
         self.v = ti.Vector.field(3, dtype, n)
@@ -113,7 +112,6 @@ class Engine:
             scene.y_lo,
             1.0 + self.skin,
             self.periodic_y,
-            cell_capacity,
             row_capacity,
             half=(mode == "serial"),
         )
@@ -140,20 +138,6 @@ class Engine:
 
     # ------------------------------------------------------------------ per-sphere bodies
     @ti.func
-    def drift_one(self, i):
-        """Stage 1 for sphere i; returns its squared drift speed (V^2)."""
-        v = self.v[i]
-        if i < self.n_flow:
-            v += self.half_dt * self.acc[i]
-            self.v[i] = v
-        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
-        self.x[i] = x
-        v2 = v.norm_sqr()
-        if i < self.n_flow:
-            self.check_sphere(i, x, v2)
-        return v2
-
-    @ti.func
     def predicted_velocity(self, j):
         """v(t + dt) predicted from the half-step velocity and the old acceleration (wall spheres
         move at their constant wall velocity)."""
@@ -176,10 +160,51 @@ class Engine:
         return fy
 
     @ti.func
-    def pair_force(self, i, j, xi, vi, react: ti.template()):
-        """Contact force on flowing sphere i (position xi, predicted velocity vi) from sphere j;
-        zero when they do not touch.  With ``react`` (half list) f is also added to ``frc[i]``
-        and -f to ``frc[j]`` of a flowing j."""
+    def init_force(self, i):
+        """Start sphere i's force buffer with the flat-wall force (the first term of its sum)."""
+        vy = self.predicted_velocity(i)[1]
+        self.frc[i] = ti.Vector([0.0, self.flat_wall_force(self.x[i][1], vy), 0.0], dt=self.dtype)
+
+    @ti.func
+    def kick_one(self, i):
+        """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m."""
+        a = self.frc[i] * self.inv_mass
+        self.acc[i] = a
+        self.v[i] += self.half_dt * a
+
+    @ti.func
+    def drift_flowing(self, i, kick):
+        """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
+        then the first half-kick and drift of the next, the guards, and its force buffer started
+        with the flat-wall force at the new position.  One pass over memory for both halves.
+        Returns the squared drift speed (V^2)."""
+        v, a = self.v[i], self.acc[i]
+        if kick:
+            a = self.frc[i] * self.inv_mass
+            v += self.half_dt * a
+            self.acc[i] = a
+        v += self.half_dt * a
+        self.v[i] = v
+        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        self.x[i] = x
+        v2 = v.norm_sqr()
+        self.check_sphere(i, x, v2)
+        vy_pred = v[1] + self.half_dt * a[1]
+        self.frc[i] = ti.Vector([0.0, self.flat_wall_force(x[1], vy_pred), 0.0], dt=self.dtype)
+        return v2
+
+    @ti.func
+    def drift_wall(self, i):
+        """Wall sphere i moves rigidly with its wall; returns its squared speed."""
+        v = self.v[i]
+        self.x[i] = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        return v.norm_sqr()
+
+    @ti.func
+    def pair_force(self, i, j, xi, react: ti.template()):
+        """Contact force on flowing sphere i (position xi) from sphere j; zero when they do not
+        touch.  With ``react`` (half list) f is also added to ``frc[i]`` and -f to ``frc[j]``
+        of a flowing j.  Velocities are read only for a contact (most listed pairs do not touch)."""
         f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
         d = displacement(xi, self.x[j], self.box, self.periodic_y)
         r2 = d.norm_sqr()
@@ -190,7 +215,7 @@ class Engine:
             if delta > self.max_overlap:
                 self.fail(ERR_OVERLAP, i, delta)
             gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
-            vn = (vi - self.predicted_velocity(j)).dot(nij)
+            vn = (self.predicted_velocity(i) - self.predicted_velocity(j)).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
             if ti.static(react):
                 self.frc[i] += f
@@ -199,91 +224,82 @@ class Engine:
         return f
 
     @ti.func
-    def flat_force_vector(self, i):
-        return ti.Vector([0.0, self.flat_wall_force(self.x[i][1], self.predicted_velocity(i)[1]),
-                          0.0], dt=self.dtype)
-
-    @ti.func
-    def row_force(self, i):
-        """Full list: the force on flowing sphere i from the flat walls and its row."""
-        xi, vi = self.x[i], self.predicted_velocity(i)
-        f = self.flat_force_vector(i)
+    def row_force_full(self, i):
+        """Full list: sphere i's started buffer plus the forces of its whole row."""
+        xi = self.x[i]
+        f = self.frc[i]
         for m in range(self.nl.count[i]):
-            f += self.pair_force(i, self.nl.nbr[i, m], xi, vi, False)
-        return f
+            f += self.pair_force(i, self.nl.nbr[i, m], xi, False)
+        self.frc[i] = f
 
+    # ------------------------------------------------------------------ list builds
     @ti.func
-    def row_force_half(self, i):
-        """Half list (serial only): add f_ij to i and -f_ij to j in ``frc``, straight into the
-        fields.  Sphere i then receives its terms in the same order as with the full list (flat
-        walls, then partners by increasing index), so both modes give the same numbers."""
-        xi, vi = self.x[i], self.predicted_velocity(i)
-        for m in range(self.nl.count[i]):
-            self.pair_force(i, self.nl.nbr[i, m], xi, vi, True)
-
-    @ti.func
-    def kick_one(self, i):
-        a = self.frc[i] * self.inv_mass
-        self.acc[i] = a
-        self.v[i] += self.half_dt * a
-
-    # ------------------------------------------------------------------ serial stages
-    @ti.func
-    def forces_serial(self):
-        for i in range(self.n_flow):
-            self.frc[i] = self.flat_force_vector(i)
-        for i in range(self.n_flow):
-            self.row_force_half(i)
-
-    @ti.func
-    def rebuild_serial(self):
+    def rebuild_body(self):
+        """Bin every sphere and rebuild every row (serial inside a serial kernel; as parallel
+        top-level loops when called directly from a kernel)."""
         self.nl.reset_needs()
         self.travel[None] = 0.0
-        for c in range(self.nl.cell_count.shape[0]):
-            self.nl.clear_cell(c)
+        for c in range(self.nl.ncell):
+            self.nl.cell_count[c] = 0
         for i in range(self.n_all):
-            self.nl.bin_one(i, self.x[i])
+            self.nl.count_one(i, self.x[i])
+        for _ in range(1):  # one thread (a single iteration), also inside a parallel kernel
+            self.nl.prefix_sum()
+        for i in range(self.n_all):
+            self.nl.scatter_one(i)
         for i in range(self.n_flow):
             self.nl.build_row(i, self.x, self.box)
         if self.nl.overflowed_ti():
             self.status[None] = OVERFLOW
+        elif ti.static(self.mode == "serial"):
+            self.nl.flatten_rows()
 
     @ti.func
     def rebuild_if_needed_serial(self, vmax2):
         self.travel[None] += self.dt * ti.sqrt(ti.cast(vmax2, ti.f64))
         if self.travel[None] > self.half_skin:
-            self.rebuild_serial()
+            self.rebuild_body()
 
     @ti.func
-    def forces_and_kick_serial(self):
-        self.forces_serial()
-        for i in range(self.n_flow):
-            self.kick_one(i)
-        self.steps[None] += 1
+    def forces_serial(self):
+        """Half list, pair by pair in (i, j) order: the same summation order as the rows."""
+        for p in range(self.nl.n_pairs[None]):
+            i = self.nl.pair_i[p]
+            self.pair_force(i, self.nl.pair_j[p], self.x[i], True)
 
     # ------------------------------------------------------------------ serial kernels (CPU)
     @ti.kernel
     def _advance_serial(self, nsteps: ti.i32) -> ti.i32:
+        """nsteps whole steps; the kick of each step is fused with the next step's drift and the
+        last kick closes the launch, so between launches the state is at a step boundary."""
         done = 0
         ti.loop_config(serialize=True)
-        for _ in range(nsteps):
+        for s in range(nsteps):
             if self.status[None] == OK:
                 vmax2 = ti.cast(0.0, self.dtype)
-                for i in range(self.n_all):
-                    vmax2 = ti.max(vmax2, self.drift_one(i))
+                for i in range(self.n_flow):
+                    vmax2 = ti.max(vmax2, self.drift_flowing(i, s > 0))
+                for i in range(self.n_flow, self.n_all):
+                    vmax2 = ti.max(vmax2, self.drift_wall(i))
                 if self.status[None] == OK:
                     self.rebuild_if_needed_serial(vmax2)
                 if self.status[None] == OK:
-                    self.forces_and_kick_serial()
+                    self.forces_serial()
+                    self.steps[None] += 1
                     done += 1
+                    if s == nsteps - 1:
+                        for i in range(self.n_flow):
+                            self.kick_one(i)
         return done
 
     @ti.kernel
     def _prime_serial(self):
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.rebuild_serial()
+            self.rebuild_body()
             if self.status[None] == OK:
+                for i in range(self.n_flow):
+                    self.init_force(i)
                 self.forces_serial()
                 for i in range(self.n_flow):
                     self.acc[i] = self.frc[i] * self.inv_mass
@@ -292,61 +308,69 @@ class Engine:
     def _finish_serial(self):
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.rebuild_serial()
+            self.rebuild_body()
             if self.status[None] == OK:
-                self.forces_and_kick_serial()
+                for i in range(self.n_flow):
+                    self.init_force(i)  # the buffers did not survive the reallocation
+                self.forces_serial()
+                for i in range(self.n_flow):
+                    self.kick_one(i)
+                self.steps[None] += 1
 
     # ------------------------------------------------------------------ parallel kernels (GPU)
     @ti.kernel
-    def _drift_parallel(self) -> ti.f64:
+    def _kick_drift_parallel(self, kick: ti.i32) -> ti.f64:
         vmax2 = 0.0
         for i in range(self.n_all):
-            ti.atomic_max(vmax2, ti.cast(self.drift_one(i), ti.f64))
+            v2 = 0.0
+            if i < self.n_flow:
+                v2 = ti.cast(self.drift_flowing(i, kick != 0), ti.f64)
+            else:
+                v2 = ti.cast(self.drift_wall(i), ti.f64)
+            ti.atomic_max(vmax2, v2)
         return vmax2
 
     @ti.kernel
     def _rebuild_parallel(self):
-        self.nl.reset_needs()
-        self.travel[None] = 0.0
-        for c in range(self.nl.cell_count.shape[0]):
-            self.nl.clear_cell(c)
-        for i in range(self.n_all):
-            self.nl.bin_one(i, self.x[i])
-        for i in range(self.n_flow):
-            self.nl.build_row(i, self.x, self.box)
-        if self.nl.overflowed_ti():
-            self.status[None] = OVERFLOW
+        self.rebuild_body()
 
     @ti.kernel
     def _forces_parallel(self):
         for i in range(self.n_flow):
-            self.frc[i] = self.row_force(i)
+            self.row_force_full(i)
+        self.steps[None] += 1
 
     @ti.kernel
     def _kick_parallel(self):
         for i in range(self.n_flow):
             self.kick_one(i)
-        self.steps[None] += 1
+
+    @ti.kernel
+    def _init_forces_parallel(self):
+        for i in range(self.n_flow):
+            self.init_force(i)
 
     @ti.kernel
     def _acc_from_forces(self):
         for i in range(self.n_flow):
             self.acc[i] = self.frc[i] * self.inv_mass
 
-    def _step_parallel(self) -> int:
-        if self.status[None] != OK:
-            return 0
-        vmax2 = self._drift_parallel()
-        if self.status[None] != OK:
-            return 0
-        self.travel[None] += self.dt * float(np.sqrt(vmax2))
-        if self.travel[None] > self.half_skin:
-            self._rebuild_parallel()
+    def _advance_parallel(self, nsteps: int) -> int:
+        done = 0
+        for s in range(nsteps):
+            vmax2 = self._kick_drift_parallel(1 if s > 0 else 0)
             if self.status[None] != OK:
-                return 0
-        self._forces_parallel()
-        self._kick_parallel()
-        return 1
+                break
+            self.travel[None] += self.dt * float(np.sqrt(vmax2))
+            if self.travel[None] > self.half_skin:
+                self._rebuild_parallel()
+                if self.status[None] != OK:
+                    break
+            self._forces_parallel()
+            done += 1
+        if done and self.status[None] == OK:
+            self._kick_parallel()
+        return done
 
     # ------------------------------------------------------------------ public driver API
     def prime(self) -> None:
@@ -357,29 +381,31 @@ class Engine:
         else:
             self._rebuild_parallel()
             if self.status[None] == OK:
+                self._init_forces_parallel()
                 self._forces_parallel()
+                self.steps[None] -= 1  # priming is not a step
                 self._acc_from_forces()
 
     def advance(self, nsteps: int) -> int:
         """Run up to nsteps steps; stops early when a guard fires (see ``status``). Returns the
         number of steps completed."""
+        if nsteps <= 0:
+            if self.mode == "serial":
+                self._advance_serial(0)  # compiles the kernel
+            return 0
         if self.mode == "serial":
             return int(self._advance_serial(nsteps))
-        done = 0
-        for _ in range(nsteps):
-            if not self._step_parallel():
-                break
-            done += 1
-        return done
+        return self._advance_parallel(nsteps)
 
     def finish_interrupted_step(self) -> None:
         """Complete a step whose list build overflowed (after the driver reallocated): rebuild,
-        then forces and kick."""
+        then forces and the closing kick (the drift and the force buffers' start were done)."""
         if self.mode == "serial":
             self._finish_serial()
         else:
             self._rebuild_parallel()
             if self.status[None] == OK:
+                self._init_forces_parallel()  # the buffers did not survive the reallocation
                 self._forces_parallel()
                 self._kick_parallel()
 

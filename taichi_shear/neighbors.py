@@ -7,9 +7,12 @@ by j, so the summation order, hence the trajectory, does not depend on how the b
 scheduled (serial CPU, threads or GPU).  The list stays valid while no sphere has moved more than
 skin/2 since the build; the stepper checks that every step and rebuilds when needed.
 
-Capacities are fixed when the fields are allocated (``cell_capacity`` spheres a cell,
-``row_capacity`` partners a sphere).  A build that would exceed either never truncates silently:
-it raises ``overflow`` with the size it needed, and the driver reallocates (see simulation.py).
+Binning is a counting sort: spheres are counted per cell, the counts prefix-summed into cell
+starts, and the sphere indices scattered into one array ordered by cell, so the members of the
+three cells along z of a (x, y) column are contiguous and a row is built from 9 ranges instead of
+27 short loops.  There is no per-cell capacity.  The row capacity (``row_capacity`` partners a
+sphere) is fixed when the fields are allocated; a build that would exceed it never truncates
+silently: it raises ``overflow`` with the size it needed, and the driver reallocates.
 """
 
 
@@ -25,7 +28,8 @@ from .space import displacement, displacement_np
 class NeighborList:
     """Cell grid and Verlet list fields for ``n_flow`` flowing spheres among ``n_all`` spheres.
 
-    box: (Lx, Ly, Lz) with the binned y range [y_lo, y_lo + Ly]; r_list: list radius (d).
+    box: (Lx, Ly, Lz) with the binned y range [y_lo, y_lo + Ly]; r_list: list radius (d);
+    half: keep a flowing pair only in the row of its lower index (serial mode).
     """
 
     def __init__(
@@ -36,17 +40,14 @@ class NeighborList:
         y_lo: float,
         r_list: float,
         periodic_y: bool,
-        cell_capacity: int,
         row_capacity: int,
         half: bool = False,
     ):
         self.n_flow, self.n_all = n_flow, n_all
-        self.box_py = tuple(float(b) for b in box)
-        self.y_lo = float(y_lo)
-        self.origin = (0.0, self.y_lo, 0.0)
+        self.origin = (0.0, float(y_lo), 0.0)
         self.r_list = float(r_list)
         self.periodic_y = periodic_y
-        self.half = half  # half list: a flowing pair is kept only in the row of its lower index
+        self.half = half
         dims = [max(1, int(math.floor(b / r_list))) for b in box]
         for k in (0, 2) + ((1,) if periodic_y else ()):
             if dims[k] < 3:
@@ -56,23 +57,29 @@ class NeighborList:
                 )
         self.dims = tuple(dims)
         self.cell_size = tuple(b / n for b, n in zip(box, dims))
-        self.cell_capacity, self.row_capacity = cell_capacity, row_capacity
-        ncell = dims[0] * dims[1] * dims[2]
-        self.cell_count = ti.field(ti.i32, ncell)
-        self.cell_members = ti.field(ti.i32, (ncell, cell_capacity))
+        self.row_capacity = row_capacity
+        self.ncell = dims[0] * dims[1] * dims[2]
+        self.cell_count = ti.field(ti.i32, self.ncell)
+        self.cell_start = ti.field(ti.i32, self.ncell + 1)
+        self.cell_of = ti.field(ti.i32, max(1, n_all))
+        self.by_cell = ti.field(ti.i32, max(1, n_all))  # sphere indices ordered by cell
         self.count = ti.field(ti.i32, max(1, n_flow))
         self.nbr = ti.field(ti.i32, (max(1, n_flow), row_capacity))
-        # largest cell and row sizes seen by the last build (the capacity the next one needs)
-        self.need_cell = ti.field(ti.i32, ())
-        self.need_row = ti.field(ti.i32, ())
+        # the half list flattened to one array of pairs sorted by (i, j): the serial force loop
+        # runs over it without a per-row inner loop, whose unpredictable trip count (0-3 pairs
+        # a row here) cost a branch miss per sphere
+        npair = max(1, n_flow * row_capacity) if half else 1
+        self.pair_i = ti.field(ti.i32, npair)
+        self.pair_j = ti.field(ti.i32, npair)
+        self.n_pairs = ti.field(ti.i32, ())
+        self.need_row = ti.field(ti.i32, ())  # longest row the last build needed
         self.builds = ti.field(ti.i32, ())
 
     @property
     def overflowed(self) -> bool:
-        return (
-            self.need_cell[None] > self.cell_capacity or self.need_row[None] > self.row_capacity
-        )
+        return self.need_row[None] > self.row_capacity
 
+    # ------------------------------------------------------------------ binning
     @ti.func
     def cell_coords(self, x):
         """Integer cell coordinates of position x (y clamped into the binned range)."""
@@ -83,22 +90,32 @@ class NeighborList:
         return c
 
     @ti.func
-    def cell_index(self, c):
-        return (c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2]
+    def cell_index(self, cx, cy, cz):
+        return (cx * self.dims[1] + cy) * self.dims[2] + cz
 
     @ti.func
-    def clear_cell(self, c):
-        self.cell_count[c] = 0
+    def count_one(self, i, x):
+        c = self.cell_coords(x)
+        cell = self.cell_index(c[0], c[1], c[2])
+        self.cell_of[i] = cell
+        ti.atomic_add(self.cell_count[cell], 1)
 
     @ti.func
-    def bin_one(self, i, x):
-        """Put sphere i (position x) in its cell; the slot index comes from an atomic counter."""
-        c = self.cell_index(self.cell_coords(x))
-        slot = ti.atomic_add(self.cell_count[c], 1)
-        if slot < self.cell_capacity:
-            self.cell_members[c, slot] = i
-        ti.atomic_max(self.need_cell[None], slot + 1)
+    def prefix_sum(self):
+        """cell_start[c] = sum of counts before c (serial), then counts reset for the scatter."""
+        total = 0
+        for c in range(self.ncell):
+            self.cell_start[c] = total
+            total += self.cell_count[c]
+            self.cell_count[c] = 0
+        self.cell_start[self.ncell] = total
 
+    @ti.func
+    def scatter_one(self, i):
+        cell = self.cell_of[i]
+        self.by_cell[self.cell_start[cell] + ti.atomic_add(self.cell_count[cell], 1)] = i
+
+    # ------------------------------------------------------------------ rows
     @ti.func
     def wrap_cell(self, c, k: ti.template()):
         """Periodic cell coordinate along axis k (compare-and-add: an integer modulo here cost
@@ -110,12 +127,12 @@ class NeighborList:
         return c
 
     @ti.func
-    def scan_cell(self, i, cell, n, xs: ti.template(), box):
-        """Add the members of ``cell`` within r_list of sphere i to row i (kept sorted by index);
-        n is the row length so far, returned updated (it may exceed the capacity: overflow)."""
+    def scan_range(self, i, lo, hi, n, xs: ti.template(), box):
+        """Add the spheres by_cell[lo:hi] within r_list of sphere i to row i (kept sorted by
+        index); n is the row length so far, returned updated (beyond the capacity: overflow)."""
         r2max = self.r_list * self.r_list
-        for s in range(ti.min(self.cell_count[cell], self.cell_capacity)):
-            j = self.cell_members[cell, s]
+        for s in range(lo, hi):
+            j = self.by_cell[s]
             if (j > i) if ti.static(self.half) else (j != i):
                 d = displacement(xs[i], xs[j], box, self.periodic_y)
                 if d.norm_sqr() < r2max:
@@ -133,9 +150,11 @@ class NeighborList:
 
     @ti.func
     def build_row(self, i, xs: ti.template(), box):
-        """Fill row i with every sphere within r_list of sphere i (the 27 cells around it)."""
+        """Fill row i with every sphere within r_list of sphere i (the 27 cells around it, as
+        one contiguous range per (x, y) column when the z neighbours do not wrap)."""
         ci = self.cell_coords(xs[i])
         n = 0
+        nz = self.dims[2]
         for ox in range(-1, 2):
             cx = self.wrap_cell(ci[0] + ox, 0)
             for oy in range(-1, 2):
@@ -143,19 +162,36 @@ class NeighborList:
                 if ti.static(self.periodic_y):
                     cy = self.wrap_cell(cy, 1)
                 if cy >= 0 and cy < self.dims[1]:
-                    for oz in range(-1, 2):
-                        cz = self.wrap_cell(ci[2] + oz, 2)
-                        n = self.scan_cell(i, (cx * self.dims[1] + cy) * self.dims[2] + cz, n, xs, box)
+                    base = self.cell_index(cx, cy, 0)
+                    if ci[2] >= 1 and ci[2] <= nz - 2:
+                        lo = self.cell_start[base + ci[2] - 1]
+                        hi = self.cell_start[base + ci[2] + 2]
+                        n = self.scan_range(i, lo, hi, n, xs, box)
+                    else:
+                        for oz in range(-1, 2):
+                            c = base + self.wrap_cell(ci[2] + oz, 2)
+                            n = self.scan_range(i, self.cell_start[c], self.cell_start[c + 1],
+                                                n, xs, box)
         self.count[i] = ti.min(n, self.row_capacity)
         ti.atomic_max(self.need_row[None], n)
 
     @ti.func
+    def flatten_rows(self):
+        """Copy the rows, in order, into (pair_i, pair_j) (serial code only)."""
+        p = 0
+        for i in range(self.n_flow):
+            for m in range(self.count[i]):
+                self.pair_i[p] = i
+                self.pair_j[p] = self.nbr[i, m]
+                p += 1
+        self.n_pairs[None] = p
+
+    @ti.func
     def overflowed_ti(self):
-        return self.need_cell[None] > self.cell_capacity or self.need_row[None] > self.row_capacity
+        return self.need_row[None] > self.row_capacity
 
     @ti.func
     def reset_needs(self):
-        self.need_cell[None] = 0
         self.need_row[None] = 0
         self.builds[None] += 1
 

@@ -88,8 +88,8 @@ class Simulation:
         self.observers: list[tuple[int, Callable]] = []
         self.timings = {"jit_s": 0.0, "run_s": 0.0, "steps": 0}
         self.overflows = 0
-        self.capacities = (16, 48)
-        self.engine = self._new_engine(*self.capacities)
+        self.row_capacity = 48
+        self.engine = self._new_engine(self.row_capacity)
         self.engine.load(self.scene.x, self.scene.v)
         t0 = time.perf_counter()
         self.engine.prime()
@@ -98,21 +98,18 @@ class Simulation:
         self._raise_on_guard(self.snapshot())
 
     # ------------------------------------------------------------------ engine
-    def _new_engine(self, cell_cap: int, row_cap: int) -> E.Engine:
+    def _new_engine(self, row_cap: int) -> E.Engine:
         g_pp, g_w = self.params.contact.damping()
         return E.Engine(self.scene, self.params.contact.kn, g_pp, g_w, self.dt, self.params.run.skin,
                         self.params.run.max_overlap, backend.dtype(self.params.run.precision),
-                        self.mode, cell_cap, row_cap)
+                        self.mode, row_cap)
 
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""
         old = self.engine
-        need_cell, need_row = old.nl.need_cell[None], old.nl.need_row[None]
-        cell_cap = max(self.capacities[0], int(math.ceil(need_cell * GROWTH)))
-        row_cap = max(self.capacities[1], int(math.ceil(need_row * GROWTH)))
-        self.capacities = (cell_cap, row_cap)
+        self.row_capacity = max(self.row_capacity, int(math.ceil(old.nl.need_row[None] * GROWTH)))
         self.overflows += 1
-        new = self._new_engine(cell_cap, row_cap)
+        new = self._new_engine(self.row_capacity)
         new.load(old.positions(), old.velocities(), old.accelerations())
         new.steps[None] = old.steps[None]
         new.nl.builds[None] = old.nl.builds[None]
@@ -231,8 +228,7 @@ class Simulation:
             "backend": self.backend,
             "mode": self.mode,
             "neighbor_list": {"builds": int(self.engine.nl.builds[None]),
-                              "cell_capacity": self.capacities[0],
-                              "row_capacity": self.capacities[1], "overflows": self.overflows},
+                              "row_capacity": self.row_capacity, "overflows": self.overflows},
             "step": self.step,
             "time": self.time,
             "timings": self.timing_summary(),

@@ -87,9 +87,9 @@ def test_neighbour_list_overflow_is_handled_and_exact(tmp_path):
     ref.run(400)
     small = shear_sim(tmp_path / "small")
     small.params.run.steps_per_launch = 50
-    # rebuild the engine with tiny capacities, then restart from the same initial state
-    small.capacities = (1, 1)
-    small.engine = small._new_engine(1, 1)
+    # rebuild the engine with a tiny row capacity, then restart from the same initial state
+    small.row_capacity = 1
+    small.engine = small._new_engine(1)
     small.engine.load(small.scene.x, small.scene.v)
     small.engine.prime()
     assert small.engine.status[None] != 0  # the very first build overflows
@@ -98,7 +98,7 @@ def test_neighbour_list_overflow_is_handled_and_exact(tmp_path):
     small.engine.steps[None] = 0
     small.engine.prime()
     small.run(400)
-    assert small.capacities[0] > 1 and small.capacities[1] > 1
+    assert small.row_capacity > 1
     assert np.array_equal(small.engine.positions(), ref.engine.positions())
     assert np.array_equal(small.engine.velocities(), ref.engine.velocities())
 
@@ -107,10 +107,10 @@ def test_overflow_during_run_is_handled(tmp_path):
     scene = {"kind": "box", "n": 300, "phi": 0.45, "seed": 1, "temperature": 1.0}
     sim = make_sim(scene, {"e": 0.9}, out=str(tmp_path))
     ref = make_sim(scene, {"e": 0.9}, out=str(tmp_path / "ref"))
-    # squeeze the capacities to just what the first build needed: a later build overflows
-    need_cell, need_row = int(sim.engine.nl.need_cell[None]), int(sim.engine.nl.need_row[None])
-    sim.capacities = (need_cell, need_row)
-    sim.engine = sim._new_engine(need_cell, need_row)
+    # squeeze the row capacity to just what the first build needed: a later build overflows
+    need_row = int(sim.engine.nl.need_row[None])
+    sim.row_capacity = need_row
+    sim.engine = sim._new_engine(need_row)
     sim.engine.load(sim.scene.x, sim.scene.v)
     sim.engine.prime()
     sim.params.run.steps_per_launch = ref.params.run.steps_per_launch = 100

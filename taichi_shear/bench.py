@@ -1,0 +1,166 @@
+"""``taichi-shear bench``: the paper's cell timed against LAMMPS, side by side, in one run.
+
+The cell: N = 3132 flowing + 340 wall spheres, psi = pi/5, e = 0.7, dt = t_c/30, f64, started
+like the LAMMPS peer (linear velocity profile plus Gaussian noise of 0.1), equilibrated for
+``--equil`` steps untimed, then timed for ``--steps`` steps, ``--repeats`` times; the median is
+reported.  LAMMPS runs ../shared/peers/lammps/bench.sh (same scene, same dt, skin 0.1, its
+fastest settings) between the Taichi repeats, so both see the same machine state.  JIT time is
+measured in fresh processes: cold (an empty offline cache) and warm (the cache just filled).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (\d+) steps/s")
+
+
+def find_lammps_bench(explicit: str | None) -> str | None:
+    """bench.sh of the LAMMPS peer: --lammps-dir, else ../shared/peers/lammps beside the repo."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    candidates = [explicit] if explicit else [
+        os.path.join(here, "..", "..", "shared", "peers", "lammps"),
+        os.path.join(os.getcwd(), "..", "shared", "peers", "lammps"),
+    ]
+    for c in candidates:
+        if c and os.path.exists(os.path.join(c, "bench.sh")):
+            return os.path.abspath(os.path.join(c, "bench.sh"))
+    return None
+
+
+def run_lammps(script: str, steps: int) -> dict[int, float]:
+    """{ranks: steps/s} from one bench.sh run (empty if LAMMPS is missing or fails)."""
+    r = subprocess.run(["bash", script, str(steps)], capture_output=True, text=True, timeout=1800)
+    out = {}
+    for m in LAMMPS_LINE.finditer(r.stdout):
+        out[int(m.group(1))] = float(m.group(4))
+    if not out:
+        sys.stderr.write(f"LAMMPS run gave no timing (rc {r.returncode}): {r.stderr[-500:]}\n")
+    return out
+
+
+def make_params(arch: str, threads: int, mode: str, precision: str, skin: float):
+    from .params import Params
+
+    p = Params.from_dict({
+        "scene": {"kind": "shear", "n": 3132, "psi": "pi/5", "init": "linear",
+                  "init_fluct": 0.1, "seed": 12345},
+        "contact": {"kn": 2e5, "e": 0.7},
+        "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
+                "skin": skin, "progress": False, "steps_per_launch": 1000},
+    })
+    return p.validate()
+
+
+def jit_probe(args) -> int:
+    """Child process: build the simulation, print the JIT time."""
+    from .simulation import Simulation
+
+    t0 = time.perf_counter()
+    sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin))
+    total = time.perf_counter() - t0
+    print(f"JIT {sim.timings['jit_s']:.3f} SETUP {total:.3f}")
+    return 0
+
+
+def measure_jit(args) -> dict:
+    """Cold and warm JIT seconds, each in a fresh process (cold: an empty offline cache)."""
+    cache = tempfile.mkdtemp(prefix="ti-cache-")
+    out = {}
+    try:
+        for label in ("cold", "warm"):
+            env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache)
+            cmd = [sys.executable, "-m", "taichi_shear.bench", "--jit-probe", "--arch", args.arch,
+                   "--threads", str(args.threads), "--mode", args.mode, "--precision",
+                   args.precision, "--skin", str(args.skin)]
+            r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+            m = re.search(r"JIT ([\d.]+) SETUP ([\d.]+)", r.stdout)
+            out[label] = float(m.group(1)) if m else float("nan")
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="taichi-shear bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=20000, help="timed steps per repeat")
+    ap.add_argument("--equil", type=int, default=20000, help="untimed equilibration steps")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--arch", default="cpu")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--mode", default="auto", choices=("auto", "serial", "parallel"))
+    ap.add_argument("--precision", default="f64", choices=("f64", "f32"))
+    ap.add_argument("--skin", type=float, default=0.05)
+    ap.add_argument("--lammps-dir", default=None, help="folder holding the peer's bench.sh")
+    ap.add_argument("--no-lammps", action="store_true")
+    ap.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT measurement")
+    ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.jit_probe:
+        return jit_probe(args)
+
+    from .io import machine_info
+    from .simulation import Simulation
+
+    print("# taichi-shear bench")
+    print(f"command: taichi-shear bench {' '.join(argv if argv is not None else sys.argv[1:])}")
+    mi = machine_info()
+    print(f"machine: {mi['processor']}, {mi['cores']} cores, Python {mi['python']}, "
+          f"{time.strftime('%Y-%m-%d %H:%M')}")
+    sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin))
+    print(f"taichi: arch {sim.backend['backend']}, mode {sim.mode}, threads {args.threads}, "
+          f"{args.precision}, skin {args.skin}, dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
+          f"{sim.dt:.4g}")
+    sim.run(args.equil)
+    script = None if args.no_lammps else find_lammps_bench(args.lammps_dir)
+    if not args.no_lammps and script is None:
+        print("LAMMPS peer not found (--lammps-dir): LAMMPS skipped")
+    rates, lmp = [], {1: [], 2: []}
+    for rep in range(args.repeats):
+        t0 = time.perf_counter()
+        sim.run(args.steps)
+        rates.append(args.steps / (time.perf_counter() - t0))
+        line = f"repeat {rep + 1}: taichi {rates[-1]:,.0f} steps/s"
+        if script:
+            got = run_lammps(script, args.steps)
+            for k, v in got.items():
+                lmp.setdefault(k, []).append(v)
+            line += "".join(f" | LAMMPS {k} rank(s) {v:,.0f}" for k, v in sorted(got.items()))
+        print(line, flush=True)
+    n = sim.scene.n_flow
+    med = statistics.median(rates)
+    print()
+    print("| code | steps/s (median) | particle-steps/s | runs |")
+    print("|---|---|---|---|")
+    print(f"| taichi-shear ({sim.mode}, {args.threads} thread(s), {args.precision}) | {med:,.0f} | "
+          f"{med * n:,.3g} | {', '.join(f'{r:,.0f}' for r in rates)} |")
+    best = None
+    for k in sorted(lmp):
+        if lmp[k]:
+            m = statistics.median(lmp[k])
+            best = m if best is None else max(best, m)
+            print(f"| LAMMPS {k} rank(s) | {m:,.0f} | {m * n:,.3g} | "
+                  f"{', '.join(f'{r:,.0f}' for r in lmp[k])} |")
+    if best:
+        print(f"\nratio taichi / best LAMMPS = {med / best:.2f} (target >= 2)")
+    if not args.no_jit:
+        jit = measure_jit(args)
+        print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
+              f"{jit['warm']:.2f} s")
+    nl = sim.engine.nl
+    print(f"neighbour-list builds: {nl.builds[None]} in {sim.step} steps "
+          f"({sim.step / max(nl.builds[None], 1):.0f} steps per build)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
