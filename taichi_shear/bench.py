@@ -89,6 +89,43 @@ def measure_jit(args) -> dict:
     return out
 
 
+def measure_launch_costs(n: int = 3472, reps: int = 2000) -> dict:
+    """Microseconds per launch of: an empty kernel, one parallel top-level loop over n items,
+    and the same loop serialized; median of 5 batches of ``reps`` launches."""
+    import taichi as ti
+
+    buf = ti.field(ti.f64, n)
+
+    @ti.kernel
+    def empty():
+        pass
+
+    @ti.kernel
+    def parallel_loop():
+        for i in range(n):
+            buf[i] += 1.0
+
+    @ti.kernel
+    def serial_loop():
+        ti.loop_config(serialize=True)
+        for i in range(n):
+            buf[i] += 1.0
+
+    out = {}
+    for name, k in (("empty", empty), ("parallel loop", parallel_loop),
+                    ("serialized loop", serial_loop)):
+        k()
+        batches = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                k()
+            ti.sync()
+            batches.append((time.perf_counter() - t0) / reps * 1e6)
+        out[name] = statistics.median(batches)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="taichi-shear bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -103,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lammps-dir", default=None, help="folder holding the peer's bench.sh")
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT measurement")
+    ap.add_argument("--no-launch", action="store_true", help="skip the launch-cost measurement")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.jit_probe:
@@ -156,6 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         jit = measure_jit(args)
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
               f"{jit['warm']:.2f} s")
+    if not args.no_launch:
+        lc = measure_launch_costs()
+        print(f"kernel launch cost ({args.threads} thread(s)), us per launch: " +
+              ", ".join(f"{k} {v:.1f}" for k, v in lc.items()))
     nl = sim.engine.nl
     print(f"neighbour-list builds: {nl.builds[None]} in {sim.step} steps "
           f"({sim.step / max(nl.builds[None], 1):.0f} steps per build)")

@@ -100,6 +100,11 @@ class Engine:
         self.v = ti.Vector.field(3, dtype, n)
         self.acc = ti.Vector.field(3, dtype, max(1, self.n_flow))
         self.frc = ti.Vector.field(3, dtype, max(1, self.n_flow))
+        # copy of the state at the start of the current launch (the "last good" state)
+        self.x_good = ti.Vector.field(3, dtype, n)
+        self.v_good = ti.Vector.field(3, dtype, n)
+        self.acc_good = ti.Vector.field(3, dtype, max(1, self.n_flow))
+        self.steps_good = ti.field(ti.i64, ())
         self.travel = ti.field(ti.f64, ())  # bound on any sphere's displacement since the build
         self.status = ti.field(ti.i32, ())
         self.err_index = ti.field(ti.i32, ())
@@ -408,6 +413,25 @@ class Engine:
                 self._init_forces_parallel()  # the buffers did not survive the reallocation
                 self._forces_parallel()
                 self._kick_parallel()
+
+    @ti.kernel
+    def keep_good(self):
+        """Copy the current state into the backup fields, on the device (no transfer to NumPy);
+        serialized in serial mode, where a parallel loop's launch would cost more than the copy."""
+        ti.loop_config(serialize=self.mode == "serial")
+        for i in range(self.n_all):
+            self.x_good[i] = self.x[i]
+            self.v_good[i] = self.v[i]
+            if i < self.n_flow:
+                self.acc_good[i] = self.acc[i]
+        self.steps_good[None] = self.steps[None]
+
+    def good_state(self) -> dict:
+        """The state saved by the last :meth:`keep_good` as NumPy arrays."""
+        return {"x": self.x_good.to_numpy()[: self.n_all].astype(np.float64),
+                "v": self.v_good.to_numpy()[: self.n_all].astype(np.float64),
+                "acc": self.acc_good.to_numpy()[: self.n_flow].astype(np.float64),
+                "step": int(self.steps_good[None])}
 
     # ------------------------------------------------------------------ state in and out
     def load(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None" = None) -> None:

@@ -222,7 +222,7 @@ class RunParams:
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                               doc="overlap guard: a larger overlap stops the run")
-    steps_per_launch: int = spec(500, int, lo=1, hi=10**6, doc="steps per kernel launch (serial)")
+    steps_per_launch: int = spec(1000, int, lo=1, hi=10**6, doc="steps per kernel launch (serial)")
     progress: bool = spec(True, bool, doc="show a progress line on stderr")
     out: str = spec("runs/shear", str, doc="output folder")
     slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the velocity profile written")

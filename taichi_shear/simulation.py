@@ -2,7 +2,7 @@
 
 Schedule of :meth:`Simulation.run` (the driver owns it, as in HOOMD-blue):
 
-1. Before each launch, the state is kept in memory as the last good state.
+1. Before each launch, the state is copied on the device as the last good state.
 2. A launch runs ``min(run.steps_per_launch, steps left, steps to the next trigger)`` steps.
 3. After it: a neighbour-list overflow is handled (capacities grown, fields reallocated, the
    interrupted step finished); any other guard writes the last good state to ``last_good.npz``
@@ -95,7 +95,8 @@ class Simulation:
         self.engine.prime()
         self.engine.advance(0)  # compiles the stepping kernel, so its JIT time is counted apart
         self.timings["jit_s"] = time.perf_counter() - t0
-        self._raise_on_guard(self.snapshot())
+        self.engine.keep_good()
+        self._raise_on_guard()
 
     # ------------------------------------------------------------------ engine
     def _new_engine(self, row_cap: int) -> E.Engine:
@@ -110,6 +111,10 @@ class Simulation:
         self.row_capacity = max(self.row_capacity, int(math.ceil(old.nl.need_row[None] * GROWTH)))
         self.overflows += 1
         new = self._new_engine(self.row_capacity)
+        good = old.good_state()  # carry the last good state over to the new fields
+        new.load(good["x"], good["v"], good["acc"])
+        new.steps[None] = good["step"]
+        new.keep_good()
         new.load(old.positions(), old.velocities(), old.accelerations())
         new.steps[None] = old.steps[None]
         new.nl.builds[None] = old.nl.builds[None]
@@ -121,8 +126,9 @@ class Simulation:
         """Replace positions and velocities (n_all, 3) at a step boundary and recompute the
         list and accelerations (wall spheres keep the velocities given here)."""
         self.engine.load(np.asarray(x, float), np.asarray(v, float))
+        self.engine.keep_good()
         self.engine.prime()
-        self._raise_on_guard(self.snapshot())
+        self._raise_on_guard()
 
     @property
     def step(self) -> int:
@@ -165,7 +171,7 @@ class Simulation:
         target = self.step + steps
         progress = Progress(self, target) if self.params.run.progress else None
         while self.step < target:
-            good = self.snapshot()
+            self.engine.keep_good()
             chunk = min(self.params.run.steps_per_launch, target - self.step,
                         self._steps_to_trigger())
             t0 = time.perf_counter()
@@ -175,7 +181,7 @@ class Simulation:
             if self.engine.status[None] == E.OVERFLOW:
                 self.engine.status[None] = E.OK
                 self._grow()
-            self._raise_on_guard(good)
+            self._raise_on_guard()
             for every, fn in self.observers:
                 if self.step % every == 0:
                     fn(self)
@@ -185,10 +191,12 @@ class Simulation:
             progress.close()
         return self.timing_summary()
 
-    def _raise_on_guard(self, good: dict) -> None:
+    def _raise_on_guard(self) -> None:
         code = self.engine.status[None]
         if code == E.OK:
             return
+        good = self.engine.good_state()
+        good["time"] = good["step"] * self.dt
         saved = None
         if self.out:
             from .io import write_state

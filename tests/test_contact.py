@@ -20,6 +20,7 @@ import pytest
 from conftest import make_sim
 
 from taichi_shear import contact as C
+from taichi_shear.validate import collisions
 
 COPIES = 12
 WORST = {"sphere": 0.005, "wall_sphere": 0.03, "flat_wall": 0.03}
@@ -28,37 +29,8 @@ Measured over these 12 phases (docs/accuracy.md): pairs at most 0.45 % (e = 0.5)
 infinite-mass partner up to 2.0 % (e = 0.5) and 2.9 % (e_wall = 0.5)."""
 
 
-def collide(partner, e, e_wall=None, speed=1.0, max_steps=400):
-    """Returns (restitutions (COPIES,), contact times (COPIES,), sim)."""
-    sim = make_sim({"kind": "binary", "partner": partner, "speed": speed, "copies": COPIES},
-                   {"e": e, "e_wall": e_wall})
-    k = COPIES
-    wall_y = sim.scene.y_lo
-
-    def gaps_and_rel():
-        x, v = sim.engine.positions(), sim.engine.velocities()
-        if partner == "flat_wall":
-            return x[:k, 1] - wall_y - 0.5, v[:k, 1]
-        d = x[:k] - x[k:2 * k]
-        r = np.linalg.norm(d, axis=1)
-        return r - 1.0, np.einsum("ij,ij->i", v[:k] - v[k:2 * k], d / r[:, None])
-
-    _, v_before = gaps_and_rel()
-    steps_in = np.zeros(k, int)
-    ended = np.zeros(k, bool)
-    v_after = np.zeros(k)
-    for _ in range(max_steps):
-        sim.run(1)
-        gap, v_rel = gaps_and_rel()
-        touching = gap < 0
-        steps_in += touching
-        newly = (~touching) & (steps_in > 0) & (~ended)
-        v_after[newly] = v_rel[newly]
-        ended |= newly
-        if ended.all():
-            break
-    assert ended.all(), "some collisions did not finish"
-    return -v_after / v_before, steps_in * sim.dt, sim
+def collide(partner, e, e_wall=None):
+    return collisions(partner, e, e_wall, copies=COPIES)
 
 
 def check(e_meas, tc_meas, e_ref, tc_ref, dt, worst):

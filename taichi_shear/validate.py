@@ -1,0 +1,54 @@
+"""Measurements used to validate the engine against closed forms (tests and docs share them)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import Params
+from .simulation import Simulation
+
+
+def collisions(partner: str, e: float, e_wall: float | None = None, speed: float = 1.0,
+               copies: int = 12, steps_per_contact: float = 30.0, precision: str = "f64",
+               max_steps: int = 100_000):
+    """Run ``copies`` head-on binary collisions side by side, their onsets of contact spread
+    evenly over one time step, one step per launch.
+
+    Returns (restitution (copies,), contact time (copies,) in d/V, the Simulation).  The
+    restitution is the ratio of the normal relative velocities after and before; the contact time
+    counts the steps with a positive overlap.
+    """
+    p = Params.from_dict({
+        "scene": {"kind": "binary", "partner": partner, "speed": speed, "copies": copies},
+        "contact": {"e": e, "e_wall": e_wall},
+        "run": {"progress": False, "steps_per_contact": steps_per_contact,
+                "precision": precision},
+    })
+    sim = Simulation(p)
+    k, wall_y = copies, sim.scene.y_lo
+
+    def gaps_and_rel():
+        x, v = sim.engine.positions(), sim.engine.velocities()
+        if partner == "flat_wall":
+            return x[:k, 1] - wall_y - 0.5, v[:k, 1]
+        d = x[:k] - x[k:2 * k]
+        r = np.linalg.norm(d, axis=1)
+        return r - 1.0, np.einsum("ij,ij->i", v[:k] - v[k:2 * k], d / r[:, None])
+
+    _, v_before = gaps_and_rel()
+    steps_in = np.zeros(k, int)
+    ended = np.zeros(k, bool)
+    v_after = np.zeros(k)
+    for _ in range(max_steps):
+        sim.run(1)
+        gap, v_rel = gaps_and_rel()
+        touching = gap < 0
+        steps_in += touching
+        newly = (~touching) & (steps_in > 0) & (~ended)
+        v_after[newly] = v_rel[newly]
+        ended |= newly
+        if ended.all():
+            break
+    if not ended.all():
+        raise RuntimeError("some collisions did not finish within max_steps")
+    return -v_after / v_before, steps_in * sim.dt, sim
