@@ -65,16 +65,23 @@ def cmd_bench(argv: list[str]) -> int:
     return bench_main(argv)
 
 
-COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params}
+def cmd_ekt(argv: list[str]) -> int:
+    from ekt.cli import main as ekt_main
+
+    return ekt_main(argv)
+
+
+COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: taichi-shear {run,bench,params} ...\n"
+        print("usage: taichi-shear {run,bench,params,ekt} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
-              "  params  list every parameter with its default, range and unit",
+              "  params  list every parameter with its default, range and unit\n"
+              "  ekt     solve the EKT plane-shear problem (taichi-shear ekt --help)",
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()

@@ -1,0 +1,28 @@
+"""Extended Kinetic Theory of plane shear flows of frictionless spheres (Vescovi et al. 2014).
+
+Pure NumPy/SciPy: importing ``ekt`` never imports Taichi.
+
+    from ekt import solve, sweep_e, simple_shear, table1, radial_distribution
+    r = solve(e=0.7, psi=math.pi/5, nu_mean=0.45, H=18, bc="corrected")
+    r.success, r.p, r.s, r.s_over_p, r.u_w, r.y, r.nu, r.u, r.T, r.Q
+"""
+
+from .boundary import BC_KINDS, WallCondition, c_psi, h_coefficient
+from .bvp import EKTResult, solve, sweep_e
+from .closures import (
+                       G0_KINDS,
+                       NU_FREEZE,
+                       NU_RCP,
+                       correlation_length,
+                       g0_cs,
+                       g0_paper,
+                       g0_torquato,
+                       l_star,
+                       radial_distribution,
+                       table1,
+)
+from .simple_shear import simple_shear
+
+__all__ = ["BC_KINDS", "G0_KINDS", "NU_FREEZE", "NU_RCP", "EKTResult", "WallCondition", "c_psi",
+           "correlation_length", "g0_cs", "g0_paper", "g0_torquato", "h_coefficient", "l_star",
+           "radial_distribution", "simple_shear", "solve", "sweep_e", "table1"]

@@ -1,0 +1,93 @@
+"""``python -m ekt`` (also ``taichi-shear ekt``): solve one plane-shear case, or sweep e, and write
+the profiles (.npz, .csv) and a figure.  Needs no Taichi."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import sys
+import time
+
+import numpy as np
+
+from .boundary import BC_KINDS
+from .bvp import solve, sweep_e
+from .closures import G0_KINDS
+
+
+def parse_angle(text: str) -> float:
+    m = re.fullmatch(r"\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*", text.lower())
+    if m:
+        num = float(m.group(1)) if m.group(1) not in ("", ".") else 1.0
+        return num * math.pi / (float(m.group(2)) if m.group(2) else 1.0)
+    return float(text)
+
+
+def write_result(base: str, r, header: dict) -> None:
+    """base.csv (one JSON header line, then y,nu,u,T,Q) and base.npz."""
+    cols = {"y": r.y, "nu": r.nu, "u": r.u, "T": r.T, "Q": r.Q}
+    os.makedirs(os.path.dirname(os.path.abspath(base)), exist_ok=True)
+    tmp = base + ".csv.tmp"
+    with open(tmp, "w") as fh:
+        fh.write("# " + json.dumps(header) + "\n" + ",".join(cols) + "\n")
+        for row in np.column_stack(list(cols.values())):
+            fh.write(",".join(f"{v:.10g}" for v in row) + "\n")
+    os.replace(tmp, base + ".csv")
+    np.savez(base + ".npz", header=json.dumps(header), **cols)
+
+
+def summary(r) -> dict:
+    return {"e": r.e, "psi": r.psi, "nu_mean": r.nu_mean, "H": r.H, "bc": r.bc, "g0": r.g0,
+            "half": r.half, "success": bool(r.success), "message": r.message, "p": r.p,
+            "s": r.s, "s_over_p": r.s_over_p, "u_w": r.u_w, "Q_w": r.Q_w,
+            "continuation_steps": r.steps}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m ekt", description=__doc__)
+    ap.add_argument("--e", type=float, default=0.7, help="restitution, (0, 1)")
+    ap.add_argument("--psi", type=parse_angle, default=math.pi / 5, help="bumpiness (rad or pi/5)")
+    ap.add_argument("--nu", type=float, default=0.45, help="mean volume fraction")
+    ap.add_argument("--H", type=float, default=18.0, help="gap (d)")
+    ap.add_argument("--bc", default="corrected", choices=BC_KINDS)
+    ap.add_argument("--g0", default="paper", choices=G0_KINDS)
+    ap.add_argument("--half", action="store_true", help="solve on half the gap (symmetry)")
+    ap.add_argument("--sweep", default=None,
+                    help="comma-separated e values: sweep them instead of one case")
+    ap.add_argument("--out", default="runs/ekt", help="output folder")
+    ap.add_argument("--no-figure", action="store_true")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    kw = dict(H=args.H, bc=args.bc, g0=args.g0, half=args.half)
+    try:
+        if args.sweep:
+            es = [float(v) for v in args.sweep.split(",")]
+            results = sweep_e(sorted(es, reverse=True), args.psi, args.nu, **kw)
+        else:
+            results = [solve(args.e, args.psi, args.nu, **kw)]
+    except ValueError as exc:
+        print(f"ekt: error: {exc}", file=sys.stderr)
+        return 2
+    os.makedirs(args.out, exist_ok=True)
+    rows = []
+    for r in results:
+        tag = f"ekt_e{r.e:g}_{r.bc}"
+        write_result(os.path.join(args.out, tag), r, summary(r))
+        rows.append(summary(r))
+        state = "ok" if r.success else f"FAILED ({r.message})"
+        print(f"e = {r.e:g}: {state}; s/p = {r.s_over_p:.4f}, p = {r.p:.4g}, u_w = {r.u_w:.4f}")
+    with open(os.path.join(args.out, "ekt_summary.json"), "w") as fh:
+        json.dump(rows, fh, indent=2)
+    if not args.no_figure:
+        from render.plots import plot_ekt
+
+        plot_ekt(os.path.join(args.out, "ekt_profiles.png"), results)
+    print(f"{len(results)} case(s) in {time.perf_counter() - t0:.2f} s; outputs in {args.out}")
+    return 0 if all(r.success for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
