@@ -11,11 +11,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def plot_run(path: str, profile, x: np.ndarray, v: np.ndarray, scene) -> None:
+def plot_run(path: str, profile: dict, x: np.ndarray, v: np.ndarray, scene) -> None:
     """One PNG: a side view of the cell (x-y, spheres coloured by x-velocity) beside the
-    time-averaged profiles of u (V) and T (V^2) across the gap."""
+    time-averaged profiles of volume fraction, u (V) and T (V^2) across the gap, with their
+    block-averaged error bars (``profile``: the dict of Measurements.results()["profile"])."""
     h = scene.info["H"]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), gridspec_kw={"width_ratios": [2.2, 1, 1]})
+    fig, axes = plt.subplots(1, 4, figsize=(15, 4.2),
+                             gridspec_kw={"width_ratios": [2.2, 1, 1, 1]})
     ax = axes[0]
     sc = ax.scatter(x[:, 0], x[:, 1], c=v[:, 0], s=6, cmap="viridis", vmin=0.0,
                     vmax=max(1.0, scene.info.get("wall_speed", 1.0)))
@@ -24,10 +26,15 @@ def plot_run(path: str, profile, x: np.ndarray, v: np.ndarray, scene) -> None:
     ax.set(xlim=(0, scene.box[0]), ylim=(scene.y_lo, scene.y_hi), aspect="equal",
            xlabel="x / d", ylabel="y / d", title=f"side view, N = {scene.n_flow}")
     fig.colorbar(sc, ax=ax, label="$v_x$ / V", shrink=0.8)
-    axes[1].plot(profile.u, profile.y, "o-")
-    axes[1].set(xlabel="u / V", ylabel="y / d", ylim=(0, h), title="mean velocity")
-    axes[2].plot(profile.T, profile.y, "o-", color="C3")
-    axes[2].set(xlabel="T / V$^2$", ylim=(0, h), title="granular temperature")
+    y = profile["y"]
+    for a, key, label, color in ((axes[1], "nu", r"$\nu$", "C2"), (axes[2], "u", "u / V", "C0"),
+                                 (axes[3], "T", "T / V$^2$", "C3")):
+        a.errorbar(profile[key], y, xerr=profile.get(key + "_err"), fmt="o-", ms=3, color=color)
+        a.set(xlabel=label, ylim=(0, h))
+    axes[1].axvline(0.49, ls="--", c="0.6", lw=0.8)
+    axes[1].set(ylabel="y / d", title="volume fraction")
+    axes[2].set(title="mean velocity")
+    axes[3].set(title="granular temperature")
     fig.tight_layout()
     tmp = path + ".tmp.png"
     fig.savefig(tmp, dpi=110)

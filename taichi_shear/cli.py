@@ -20,6 +20,8 @@ def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
                                  epilog="Parameters (flag = --name):\n" + describe(),
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scene_file", nargs="?", help="TOML scene file ([scene], [contact], [run])")
+    ap.add_argument("--resume", metavar="DIR", default=None,
+                    help="continue the run whose checkpoint.npz is in DIR (flags override)")
     for name, (sec, _field) in field_index().items():
         ap.add_argument(f"--{name}", f"--{sec}.{name}", dest=f"p_{name}", default=None,
                         metavar="VALUE", help=argparse.SUPPRESS)
@@ -27,7 +29,12 @@ def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def params_from_args(args: argparse.Namespace) -> Params:
-    p = load_toml(args.scene_file) if args.scene_file else Params()
+    if getattr(args, "resume", None):
+        from .runner import resume_params
+
+        p = resume_params(args.resume)
+    else:
+        p = load_toml(args.scene_file) if args.scene_file else Params()
     overrides = {k[2:]: v for k, v in vars(args).items() if k.startswith("p_") and v is not None}
     return apply_overrides(p, overrides).validate()
 
@@ -40,14 +47,20 @@ def cmd_run(argv: list[str]) -> int:
     except (ParameterError, OSError) as exc:
         print(f"taichi-shear: error: {exc}", file=sys.stderr)
         return 2
-    from .runner import run_job
-    from .simulation import SimulationError
+    from .runner import CHECKPOINT, run_job
+    from .simulation import RunInterrupted, SimulationError
 
     try:
-        summary = run_job(p)
+        summary = run_job(p, resume=args.resume)
     except SimulationError as exc:
         print(f"taichi-shear: {exc}", file=sys.stderr)
         return 3
+    except RunInterrupted as exc:
+        path = os.path.join(p.run.out, CHECKPOINT)
+        print(f"taichi-shear: stopped by {exc.signal_name} at step {exc.step}; checkpoint "
+              f"written to {path}; continue with: taichi-shear run --resume {p.run.out}",
+              file=sys.stderr)
+        return 130 if exc.signal_name == "SIGINT" else 143
     t = summary["timings"]
     print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({t['steps_per_s']:,.0f} steps/s, "
           f"JIT {t['jit_s']:.2f} s); outputs in {p.run.out}")

@@ -105,6 +105,13 @@ class Engine:
         self.v_good = ti.Vector.field(3, dtype, n)
         self.acc_good = ti.Vector.field(3, dtype, max(1, self.n_flow))
         self.steps_good = ti.field(ti.i64, ())
+        # force of the flowing spheres on each wall (0 bottom, 1 top), summed over the steps
+        # since the last take_wall_forces(): the time average gives the wall stresses
+        self.wall_force = ti.Vector.field(3, ti.f64, 2)
+        self.wall_steps0 = 0
+        self.wall_of = ti.field(ti.i32, max(1, scene.n_wall))
+        if scene.n_wall:
+            self.wall_of.from_numpy(np.asarray(scene.wall_id, dtype=np.int32))
         self.travel = ti.field(ti.f64, ())  # bound on any sphere's displacement since the build
         self.status = ti.field(ti.i32, ())
         self.err_index = ti.field(ti.i32, ())
@@ -152,17 +159,36 @@ class Engine:
         return v
 
     @ti.func
-    def flat_wall_force(self, y, vy):
-        """y-force (rho_p d^2 V^2) of the two flat walls on a sphere at height y, velocity vy."""
-        fy = ti.cast(0.0, self.dtype)
+    def flat_wall_forces(self, y, vy):
+        """y-forces (rho_p d^2 V^2) of the bottom and top flat walls on a sphere at height y with
+        predicted y-velocity vy (zero when it does not touch them)."""
+        f_lo = ti.cast(0.0, self.dtype)
+        f_hi = ti.cast(0.0, self.dtype)
         if ti.static(self.flat_walls):
             d_lo = self.radius - (y - self.y_lo)
             if d_lo > 0.0:
-                fy += normal_force(d_lo, vy, self.kn, self.gamma_wall)
+                f_lo = normal_force(d_lo, vy, self.kn, self.gamma_wall)
             d_hi = self.radius - (self.y_hi - y)
             if d_hi > 0.0:
-                fy -= normal_force(d_hi, -vy, self.kn, self.gamma_wall)
-        return fy
+                f_hi = -normal_force(d_hi, -vy, self.kn, self.gamma_wall)
+        return ti.Vector([f_lo, f_hi])
+
+    @ti.func
+    def flat_wall_force(self, y, vy):
+        f = self.flat_wall_forces(y, vy)
+        return f[0] + f[1]
+
+    @ti.func
+    def record_flat_wall_forces(self, y, vy):
+        """The flat walls' share of this step's force on the walls (minus that on the sphere),
+        and the sphere's y-force from them."""
+        f = self.flat_wall_forces(y, vy)
+        if ti.static(self.flat_walls):
+            if f[0] != 0.0:
+                self.wall_force[0][1] -= ti.cast(f[0], ti.f64)
+            if f[1] != 0.0:
+                self.wall_force[1][1] -= ti.cast(f[1], ti.f64)
+        return f[0] + f[1]
 
     @ti.func
     def init_force(self, i):
@@ -195,7 +221,8 @@ class Engine:
         v2 = v.norm_sqr()
         self.check_sphere(i, x, v2)
         vy_pred = v[1] + self.half_dt * a[1]
-        self.frc[i] = ti.Vector([0.0, self.flat_wall_force(x[1], vy_pred), 0.0], dt=self.dtype)
+        fy = self.record_flat_wall_forces(x[1], vy_pred)
+        self.frc[i] = ti.Vector([0.0, fy, 0.0], dt=self.dtype)
         return v2
 
     @ti.func
@@ -222,6 +249,8 @@ class Engine:
             gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
             vn = (self.predicted_velocity(i) - self.predicted_velocity(j)).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
+            if j >= self.n_flow:  # a wall sphere: its wall takes -f (time-summed for stresses)
+                self.wall_force[self.wall_of[j - self.n_flow]] -= ti.cast(f, ti.f64)
             if ti.static(react):
                 self.frc[i] += f
                 if j < self.n_flow:
@@ -391,6 +420,19 @@ class Engine:
                 self.steps[None] -= 1  # priming is not a step
                 self._acc_from_forces()
 
+    @ti.kernel
+    def _rebuild_serial(self):
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.rebuild_body()
+
+    def rebuild(self) -> None:
+        """Rebuild the neighbour list now (nothing else changes)."""
+        if self.mode == "serial":
+            self._rebuild_serial()
+        else:
+            self._rebuild_parallel()
+
     def advance(self, nsteps: int) -> int:
         """Run up to nsteps steps; stops early when a guard fires (see ``status``). Returns the
         number of steps completed."""
@@ -425,6 +467,27 @@ class Engine:
             if i < self.n_flow:
                 self.acc_good[i] = self.acc[i]
         self.steps_good[None] = self.steps[None]
+
+    def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(i, j) of the neighbour list, each flowing pair once (j > i) plus the wall partners."""
+        nl = self.nl
+        if self.mode == "serial":
+            n = int(nl.n_pairs[None])
+            return nl.pair_i.to_numpy()[:n], nl.pair_j.to_numpy()[:n]
+        count, nbr = nl.count.to_numpy()[: self.n_flow], nl.nbr.to_numpy()[: self.n_flow]
+        i = np.repeat(np.arange(self.n_flow), count)
+        j = nbr[np.arange(nbr.shape[1])[None, :] < count[:, None]]
+        keep = j > i
+        return i[keep], j[keep]
+
+    def take_wall_forces(self) -> tuple[np.ndarray, int]:
+        """(summed force (2, 3) of the flowing spheres on the bottom and top walls, number of
+        steps summed), then reset the sums."""
+        total = self.wall_force.to_numpy().astype(np.float64)
+        steps = int(self.steps[None]) - self.wall_steps0
+        self.wall_force.fill(0.0)
+        self.wall_steps0 = int(self.steps[None])
+        return total, steps
 
     def good_state(self) -> dict:
         """The state saved by the last :meth:`keep_good` as NumPy arrays."""

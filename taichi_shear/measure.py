@@ -1,8 +1,16 @@
 """Read-only measurements on NumPy snapshots (PHYSICS.md, "Measured fields").
 
-These work the same on a live run (the driver hands them a snapshot) and on saved states.
-Slices here bin spheres by their centres; the exact sphere-slab volume fractions belong to the
-measurements module of the next stage and will replace :func:`slice_profile`'s ``nu_centres``.
+They work the same on a live run (the driver hands them snapshots) and on saved states.  Units:
+d = 1, rho_p = 1, V = 1; a sphere has volume pi/6 and mass pi/6.
+
+* :func:`slab_volumes`: exact volume of each sphere inside each horizontal slab;
+* :func:`slice_fields`: per-slice volume fraction, mass-weighted mean velocity, granular
+  temperature and the stress tensor (kinetic + contact parts);
+* :func:`mean_temperature`: the space-averaged granular temperature;
+* :func:`block_average`: means with error bars that respect correlation in time;
+* :func:`steady_index`: the paper's 10 % steady-state criterion;
+* :func:`trapped_mask`, :func:`trapped_thickness_eq27`: flowing spheres caught between the wall
+  spheres, and the paper's Eq. (27).
 """
 
 from __future__ import annotations
@@ -12,81 +20,211 @@ from dataclasses import dataclass
 import numpy as np
 
 SPHERE_VOLUME = np.pi / 6.0
+SPHERE_MASS = np.pi / 6.0
+RADIUS = 0.5
+
+
+def slice_edges(h: float, nslices: int) -> np.ndarray:
+    """Edges (nslices + 1,) of equal slices across 0 <= y <= h."""
+    return np.linspace(0.0, h, nslices + 1)
+
+
+def _cap_volume(t: np.ndarray, r: float = RADIUS) -> np.ndarray:
+    """Volume of a sphere of radius r below the plane at height t above its centre,
+    pi (r^2 t - t^3/3) + 2 pi r^3 / 3, with t clipped to [-r, r]."""
+    t = np.clip(t, -r, r)
+    return np.pi * (r * r * t - t * t * t / 3.0) + 2.0 * np.pi * r * r * r / 3.0
+
+
+def slab_volumes(y: np.ndarray, edges: np.ndarray, r: float = RADIUS) -> np.ndarray:
+    """(n, k) exact volume of each sphere (centre heights y) inside each slab between edges."""
+    below = _cap_volume(edges[None, :] - np.asarray(y)[:, None], r)
+    return np.diff(below, axis=1)
+
+
+def _segment_fractions(y1: np.ndarray, y2: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(m, k) fraction of each segment [y1, y2] (its y extent) inside each slab; a segment with
+    no y extent goes wholly to the slab holding it."""
+    lo, hi = np.minimum(y1, y2)[:, None], np.maximum(y1, y2)[:, None]
+    inside = np.clip(np.minimum(hi, edges[None, 1:]) - np.maximum(lo, edges[None, :-1]), 0, None)
+    length = (hi - lo)[:, 0]
+    out = np.zeros_like(inside)
+    ok = length > 1e-12
+    out[ok] = inside[ok] / length[ok, None]
+    flat = ~ok
+    if np.any(flat):
+        k = np.searchsorted(edges, lo[flat, 0], side="right") - 1
+        good = (k >= 0) & (k < len(edges) - 1)
+        rows = np.nonzero(flat)[0][good]
+        out[rows, k[good]] = 1.0
+    return out
 
 
 @dataclass
-class Profile:
-    """Slice profile across 0 <= y <= H: slice centres y (d), number of centres, mean x-velocity u
-    (V), granular temperature T (V^2) and the centre-count volume fraction estimate."""
+class SliceFields:
+    """One snapshot's slice fields: y (slice centres), nu, u (mean velocity vector per slice,
+    (k, 3)), T, stress (k, 3, 3) = kinetic + contact, compressive positive, and its parts."""
 
     y: np.ndarray
-    count: np.ndarray
+    nu: np.ndarray
     u: np.ndarray
     T: np.ndarray
-    nu_centres: np.ndarray
+    stress: np.ndarray
+    stress_kinetic: np.ndarray
+    stress_contact: np.ndarray
+
+    @property
+    def normal_stress(self) -> np.ndarray:
+        """sigma_yy: the normal stress a horizontal plane carries (the walls' pressure)."""
+        return self.stress[:, 1, 1]
+
+    @property
+    def shear_stress(self) -> np.ndarray:
+        """s = -sigma_xy (positive when the upper layers drag the lower ones along +x)."""
+        return -self.stress[:, 0, 1]
 
 
-def slice_index(y: np.ndarray, h: float, nslices: int) -> np.ndarray:
-    """Slice of each centre height (spheres below 0 or above H go to the end slices)."""
-    k = np.floor(y / h * nslices).astype(int)
-    return np.clip(k, 0, nslices - 1)
+def slice_fields(x: np.ndarray, v: np.ndarray, h: float, lx: float, lz: float,
+                 nslices: int = 20, contacts: tuple | None = None) -> SliceFields:
+    """Fields of flowing spheres x, v (n, 3) across 0 <= y <= h in ``nslices`` slices.
 
-
-def slice_profile(x: np.ndarray, v: np.ndarray, h: float, lx: float, lz: float,
-                  nslices: int = 20) -> Profile:
-    """Per-slice mean x-velocity u and T = <|v - u_slice e_x|^2>/3 of flowing spheres x, v (n, 3).
-
-    T is the fluctuation about the slice's mean velocity vector (all three components), so a
-    uniform drift in any direction does not count as temperature.
+    Weights are the exact sphere-slab intersection volumes.  nu: flowing volume over slab volume.
+    u: volume- (= mass-) weighted mean velocity.  T = <|v - u|^2>/3 with the same weights.
+    Stress (compressive positive), per unit slab volume:
+    kinetic  sum_i m (w_i / V_sphere) (v_i - u)(v_i - u),
+    contact  sum_c r_c (x) f_c times the fraction of the branch vector r_c inside the slab
+    (``contacts`` = (r (m, 3), f (m, 3), y_i (m,), y_j (m,)) from :func:`contact_list`).
     """
-    k = slice_index(x[:, 1], h, nslices)
-    count = np.bincount(k, minlength=nslices).astype(float)
-    safe = np.maximum(count, 1.0)
-    mean_v = np.stack([np.bincount(k, v[:, c], nslices) for c in range(3)], axis=1) / safe[:, None]
-    fluct = v - mean_v[k]
-    T = np.bincount(k, np.einsum("ij,ij->i", fluct, fluct), nslices) / (3.0 * safe)
-    dy = h / nslices
-    nu = count * SPHERE_VOLUME / (lx * lz * dy)
-    y = (np.arange(nslices) + 0.5) * dy
-    empty = count == 0
-    u = np.where(empty, np.nan, mean_v[:, 0])
-    return Profile(y, count, u, np.where(empty, np.nan, T), nu)
+    edges = slice_edges(h, nslices)
+    w = slab_volumes(x[:, 1], edges)  # (n, k)
+    slab = lx * lz * (h / nslices)
+    mass_w = w.sum(axis=0)
+    safe = np.where(mass_w > 0, mass_w, 1.0)
+    u = (w.T @ v) / safe[:, None]
+    nu = mass_w / slab
+    # sum_i w_ik (v_i - u_k)(v_i - u_k) = sum_i w_ik v_i v_i - W_k u_k u_k (W_k u_k = sum w v)
+    vv = (w.T @ (v[:, :, None] * v[:, None, :]).reshape(len(v), 9)).reshape(-1, 3, 3)
+    second = vv - mass_w[:, None, None] * u[:, :, None] * u[:, None, :]
+    T = np.where(mass_w > 0, np.trace(second, axis1=1, axis2=2) / (3.0 * safe), np.nan)
+    kin = second * (SPHERE_MASS / SPHERE_VOLUME) / slab
+    con = np.zeros_like(kin)
+    if contacts is not None and len(contacts[0]):
+        r, f, yi, yj = contacts
+        frac = _segment_fractions(yj, yi, edges)
+        con = np.einsum("mk,ma,mb->kab", frac, r, f) / slab
+    y = 0.5 * (edges[1:] + edges[:-1])
+    return SliceFields(y, nu, u, T, kin + con, kin, con)
+
+
+def candidate_pairs(x_all: np.ndarray, n_flow: int, box, periodic_y: bool):
+    """(i, j) of every flowing i and sphere j (flowing j > i, or wall) closer than 1, from a
+    k-d tree: independent of the engine's neighbour list (for saved snapshots)."""
+    from scipy.spatial import cKDTree
+
+    big = 1e6  # a y extent that makes the tree's y axis effectively non-periodic
+    size = np.array([box[0], box[1] if periodic_y else big, box[2]])
+    pts = np.array(x_all, dtype=float)
+    pts[:, 1] = pts[:, 1] % size[1] if periodic_y else pts[:, 1] + big / 2
+    pts[:, 0] %= size[0]
+    pts[:, 2] %= size[2]
+    pairs = cKDTree(pts, boxsize=size).query_pairs(1.0, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    i, j = pairs.min(axis=1), pairs.max(axis=1)
+    keep = i < n_flow
+    return i[keep], j[keep]
+
+
+def contact_list(x_all: np.ndarray, v_all: np.ndarray, n_flow: int, box, periodic_y: bool,
+                 kn: float, gamma_pp: float, gamma_wall: float, pairs=None):
+    """Contacts of flowing spheres i with spheres j (flowing j > i, or wall):
+    (r_ij (m, 3), f_ij (m, 3) force on i, y_i, y_j), the dashpot taken with the snapshot's
+    velocities.  ``pairs`` = candidate (i, j) arrays (e.g. the engine's list); default: a k-d
+    tree search (:func:`candidate_pairs`)."""
+    from .space import displacement_np
+
+    i, j = pairs if pairs is not None else candidate_pairs(x_all, n_flow, box, periodic_y)
+    d = displacement_np(x_all[i], x_all[j], box, periodic_y)
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    touch = r < 1.0
+    i, j, d, r = i[touch], j[touch], d[touch], r[touch]
+    n = d / r[:, None]
+    vn = np.einsum("ij,ij->i", v_all[i] - v_all[j], n)
+    gamma = np.where(j < n_flow, gamma_pp, gamma_wall)
+    fmag = kn * (1.0 - r) - gamma * vn
+    return d, fmag[:, None] * n, x_all[i, 1], x_all[i, 1] - d[:, 1]
 
 
 def mean_temperature(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20) -> float:
     """Space-averaged granular temperature (V^2): the mean over flowing spheres of
-    |v_i - u(y_i)|^2 / 3, u the slice-mean velocity (PHYSICS.md's reading of the paper's formula).
-    For a box (no walls) pass h = the box height."""
+    |v_i - u(y_i)|^2 / 3, u the mean velocity of the slice holding the centre (PHYSICS.md's
+    reading of the paper's garbled formula).  For a box pass h = its height."""
     if len(x) == 0:
         return 0.0
-    k = slice_index(x[:, 1], h, nslices)
+    k = np.clip(np.floor(x[:, 1] / h * nslices).astype(int), 0, nslices - 1)
     count = np.maximum(np.bincount(k, minlength=nslices), 1)
     mean_v = np.stack([np.bincount(k, v[:, c], nslices) for c in range(3)], axis=1) / count[:, None]
     fluct = v - mean_v[k]
     return float(np.einsum("ij,ij->", fluct, fluct) / (3.0 * len(x)))
 
 
-class ProfileAverager:
-    """Running average of slice profiles (prepare / per-sample / conclude)."""
+def block_average(samples: np.ndarray, n_blocks: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over axis 0 and its standard error from ``n_blocks`` contiguous blocks: each block
+    is averaged first, so samples correlated within a block count once.  Blocks must be longer
+    than the correlation time; :func:`blocking_error` checks that."""
+    s = np.asarray(samples, dtype=float)
+    nb = min(n_blocks, len(s))
+    if nb < 2:
+        return s.mean(axis=0), np.full(s.shape[1:], np.nan)
+    usable = (len(s) // nb) * nb
+    blocks = s[len(s) - usable:].reshape(nb, -1, *s.shape[1:]).mean(axis=1)
+    return s.mean(axis=0), blocks.std(axis=0, ddof=1) / np.sqrt(nb)
 
-    def __init__(self, h: float, lx: float, lz: float, nslices: int):
-        self.h, self.lx, self.lz, self.nslices = h, lx, lz, nslices
-        self.samples = 0
-        self._sum = None
 
-    def sample(self, x: np.ndarray, v: np.ndarray) -> None:
-        p = slice_profile(x, v, self.h, self.lx, self.lz, self.nslices)
-        vals = np.stack([p.count, np.nan_to_num(p.u) * p.count, np.nan_to_num(p.T) * p.count,
-                         p.nu_centres])
-        self._sum = vals if self._sum is None else self._sum + vals
-        self.samples += 1
+def blocking_error(series: np.ndarray) -> tuple[float, list[float]]:
+    """Flyvbjerg-Petersen blocking of a 1-D series: the standard error of the mean at each level
+    of pairwise block merging; returns (plateau estimate = the largest over levels with at least
+    8 blocks, all levels)."""
+    s = np.asarray(series, dtype=float)
+    errs = []
+    while len(s) >= 8:
+        errs.append(float(s.std(ddof=1) / np.sqrt(len(s))))
+        s = 0.5 * (s[: len(s) // 2 * 2: 2] + s[1: len(s) // 2 * 2: 2])
+    return (max(errs) if errs else float("nan")), errs
 
-    def result(self) -> Profile | None:
-        if not self.samples:
-            return None
-        c, cu, cT, nu = self._sum
-        safe = np.maximum(c, 1e-300)
-        y = (np.arange(self.nslices) + 0.5) * self.h / self.nslices
-        u = np.where(c > 0, cu / safe, np.nan)
-        T = np.where(c > 0, cT / safe, np.nan)
-        return Profile(y, c / self.samples, u, T, nu / self.samples)
+
+def steady_index(series: np.ndarray, window: int, tol: float = 0.1) -> int | None:
+    """First sample index k (the end of a window) such that every value in the last ``window``
+    samples lies within ``tol`` (relative) of their mean: the paper's criterion that fluctuations
+    of the space-averaged temperature about its time average stay below 10 %.  None if never."""
+    s = np.asarray(series, dtype=float)
+    for k in range(window, len(s) + 1):
+        w = s[k - window:k]
+        m = w.mean()
+        if m > 0 and np.all(np.abs(w - m) <= tol * m):
+            return k - 1
+    return None
+
+
+def trapped_mask(y: np.ndarray, h: float, depth: float = 0.0) -> np.ndarray:
+    """(n,) 0 for free spheres, 1 for spheres trapped at the bottom wall (centre below
+    y = depth, i.e. sunk into the gaps between wall spheres whose tops are at y = 0), 2 at the
+    top wall (centre above H - depth)."""
+    out = np.zeros(len(y), dtype=int)
+    out[y < depth] = 1
+    out[y > h - depth] = 2
+    return out
+
+
+def trapped_thickness_eq27(n: int, lx: float, lz: float, nu_dem: float, nu_ref: float = 0.44):
+    """Eq. (27): Delta = N / (2 Lx Lz) (1 - nu_DEM / nu_ref), the trapped spheres per unit wall
+    area implied by the drop of the measured mean volume fraction below nu_ref."""
+    return n / (2.0 * lx * lz) * (1.0 - nu_dem / nu_ref)
+
+
+def slip_velocities(y: np.ndarray, u: np.ndarray, h: float, wall_speed: float = 1.0):
+    """(bottom, top) slip: the profile extrapolated linearly from the two outer slices to y = 0
+    and y = H, relative to each wall's speed."""
+    u0 = u[0] - (u[1] - u[0]) * (y[0] - 0.0) / (y[1] - y[0])
+    uh = u[-1] + (u[-1] - u[-2]) * (h - y[-1]) / (y[-1] - y[-2])
+    return float(u0), float(wall_speed - uh)

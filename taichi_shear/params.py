@@ -225,10 +225,28 @@ class RunParams:
     steps_per_launch: int = spec(1000, int, lo=1, hi=10**6, doc="steps per kernel launch (serial)")
     progress: bool = spec(True, bool, doc="show a progress line on stderr")
     out: str = spec("runs/shear", str, doc="output folder")
-    slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the velocity profile written")
-    sample_every: int = spec(100, int, lo=1, hi=10**9, doc="steps between profile samples")
+    slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the profiles across 0 <= y <= H")
+    series_every: int = spec(500, int, lo=1, hi=10**9,
+                             doc="steps between time-series samples (T, wall stresses, trapping)")
+    profile_every: int = spec(2000, int, lo=1, hi=10**9,
+                              doc="steps between profile samples (a multiple of series_every)")
     sample_from: float = spec(0.5, float, lo=0.0, hi=1.0, hi_open=True,
-                              doc="fraction of the run skipped before profiles are averaged")
+                              doc="fraction of run.steps before profiles are averaged")
+    until_steady: bool = spec(False, bool,
+                              doc="run until the 10 % steady criterion holds, then average")
+    steady_window: float = spec(20.0, float, lo=0.0, lo_open=True, unit="d/V",
+                                doc="window of the steady-state criterion")
+    steady_tol: float = spec(0.1, float, lo=0.0, hi=1.0, lo_open=True,
+                             doc="allowed relative fluctuation of T about its window mean")
+    average_steps: int = spec(100_000, int, lo=1, hi=10**12,
+                              doc="with until_steady: steps averaged once steady")
+    trap_depth: float = spec(0.0, float, lo=-0.5, hi=0.5, unit="d",
+                             doc="centre below y = trap_depth (above H - trap_depth): trapped")
+    blocks: int = spec(10, int, lo=2, hi=1000, doc="blocks of the block-averaged error bars")
+    checkpoint_every: int = spec(100_000, int, lo=0, hi=10**12,
+                                 doc="steps between checkpoints (0: only at the end and on signals)")
+    snapshot_every: int = spec(0, int, lo=0, hi=10**12,
+                               doc="steps between extended-XYZ snapshots (0: none)")
 
 
 SECTIONS = {"scene": SceneParams, "contact": ContactParams, "run": RunParams}
@@ -263,6 +281,15 @@ class Params:
                 setattr(sec, f.name, value)
         self._check_time_step()
         self._check_geometry()
+        r = self.run
+        if r.profile_every % r.series_every:
+            raise ParameterError(f"run.profile_every = {r.profile_every} must be a multiple of "
+                                 f"run.series_every = {r.series_every}")
+        for name in ("checkpoint_every", "snapshot_every"):
+            val = getattr(r, name)
+            if val and val % r.series_every:
+                raise ParameterError(f"run.{name} = {val} must be 0 or a multiple of "
+                                     f"run.series_every = {r.series_every}")
         if self.resolved_mode() == "serial" and self.run.arch != "cpu":
             raise ParameterError("run.mode = 'serial' runs on the CPU only: use 'parallel' or "
                                  "'auto' with run.arch = " + repr(self.run.arch))

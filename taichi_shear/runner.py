@@ -1,50 +1,161 @@
-"""``taichi-shear run``: one simulation with its standard outputs (see io.py for the formats)."""
+"""``taichi-shear run``: one simulation with its measurements, checkpoints and output files.
+
+Schedule: the run goes to ``run.steps`` steps (or, with ``run.until_steady``, until the 10 %
+criterion holds and then ``run.average_steps`` more).  Observers: the measurements every
+``run.series_every`` steps, a checkpoint every ``run.checkpoint_every`` steps, an extended-XYZ
+snapshot every ``run.snapshot_every`` steps.  SIGINT and SIGTERM stop the run at the end of the
+current launch with a checkpoint; ``taichi-shear run --resume DIR`` continues it, bit for bit as
+if it had never stopped.  Every file is written atomically (io.atomic_open), so a run killed even
+by SIGKILL keeps its last complete checkpoint and never leaves a half-written file.
+"""
 
 from __future__ import annotations
 
 import os
+import signal
 
 from . import io
-from .measure import ProfileAverager
+from .observers import Measurements
 from .params import Params
-from .simulation import Simulation
+from .simulation import RunInterrupted, Simulation
+
+CHECKPOINT = "checkpoint.npz"
 
 
-def run_job(p: Params) -> dict:
-    """Run the validated parameters ``p`` and write summary.json, final_state.{npz,xyz} and, for
-    the shear cell, the time-averaged profile (profile.csv/.npz) and its picture (profile.png).
-    Returns the summary dict."""
-    out = p.run.out
-    os.makedirs(out, exist_ok=True)
-    sim = Simulation(p, out=out)
-    sc = sim.scene
-    averager = None
-    if sc.name == "shear":
-        averager = ProfileAverager(sc.info["H"], sc.box[0], sc.box[2], p.run.slices)
-        first = int(p.run.steps * p.run.sample_from)
+class Job:
+    """A run and its observers; ``resume`` = a folder holding a checkpoint to continue from."""
 
-        def sample(s: Simulation) -> None:
-            if s.step >= first:
-                averager.sample(*s.flowing())
+    def __init__(self, p: Params, resume: str | None = None):
+        self.p = p
+        self.out = p.run.out
+        os.makedirs(self.out, exist_ok=True)
+        self.sim = Simulation(p, out=self.out)
+        r = p.run
+        self.phase = "transient" if r.until_steady else "fixed"
+        self.meas = None
+        if self.sim.scene.name == "shear":
+            start = 10**18 if r.until_steady else int(r.steps * r.sample_from)
+            self.meas = Measurements(self.sim, r.slices, r.series_every, r.profile_every,
+                                     start, r.trap_depth, r.blocks)
+        if resume:
+            self._resume(os.path.join(resume, CHECKPOINT))
+        if r.checkpoint_every:
+            self.sim.attach(r.checkpoint_every, lambda s: self.checkpoint())
+        if r.snapshot_every:
+            self.sim.attach(r.snapshot_every, lambda s: self.snapshot())
 
-        sim.attach(p.run.sample_every, sample)
-    sim.run()
-    snap = sim.snapshot()
-    meta = sim.meta()
-    io.write_state(os.path.join(out, "final_state.npz"), sim.state_arrays(snap), meta)
-    io.write_xyz(os.path.join(out, "final_state.xyz"), snap["x"], snap["v"], sc.n_flow,
-                 sc.wall_id, sc.box, sc.y_lo, snap["step"], snap["time"])
-    if averager is not None and averager.samples:
-        prof = averager.result()
-        meta["profile"] = {"samples": averager.samples, "slices": p.run.slices,
-                           "from_step": int(p.run.steps * p.run.sample_from),
-                           "every": p.run.sample_every}
-        io.write_profile(os.path.join(out, "profile"),
-                         {"y": prof.y, "count": prof.count, "u": prof.u, "T": prof.T,
-                          "nu_centres": prof.nu_centres}, meta)
-        from render.plots import plot_run
+    # ------------------------------------------------------------------ files
+    def checkpoint(self) -> str:
+        """Write the state, the wall-force sums and the measurements' state (atomically)."""
+        sim = self.sim
+        arrays = sim.state_arrays(sim.snapshot())
+        wf, ws = sim.engine.wall_force.to_numpy(), sim.step - sim.engine.wall_steps0
+        arrays.update(wall_force=wf, wall_steps=ws)
+        if self.meas:
+            arrays.update({"m_" + k: v for k, v in self.meas.state().items()})
+        meta = sim.meta()
+        meta["phase"] = self.phase
+        meta["average_from"] = self.meas.average_from if self.meas else None
+        path = os.path.join(self.out, CHECKPOINT)
+        io.write_state(path, arrays, meta)
+        return path
 
-        x, v = sim.flowing()
-        plot_run(os.path.join(out, "profile.png"), prof, x, v, sc)
-    io.write_json(os.path.join(out, "summary.json"), meta)
-    return meta
+    def _resume(self, path: str) -> None:
+        state, meta = io.read_state(path)
+        self.sim.restore(state["x"], state["v"], state["acc"], int(state["step"]),
+                         state["wall_force"], int(state["wall_steps"]))
+        self.phase = meta.get("phase", self.phase)
+        if self.meas:
+            self.meas.load_state({k[2:]: v for k, v in state.items() if k.startswith("m_")})
+            if meta.get("average_from") is not None:
+                self.meas.average_from = int(meta["average_from"])
+
+    def snapshot(self) -> None:
+        sim, sc = self.sim, self.sim.scene
+        path = os.path.join(self.out, "snapshots", f"frame_{sim.step:010d}.xyz")
+        io.write_xyz(path, sim.engine.positions(), sim.engine.velocities(), sc.n_flow,
+                     sc.wall_id, sc.box, sc.y_lo, sim.step, sim.time)
+
+    # ------------------------------------------------------------------ running
+    def run(self) -> dict:
+        previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+        def ask_stop(signum, frame):
+            self.sim.stop_requested = signal.Signals(signum).name
+
+        for sig in previous:
+            signal.signal(sig, ask_stop)
+        try:
+            self._run_phases()
+        except RunInterrupted:
+            self.checkpoint()
+            raise
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        self.checkpoint()
+        return self.write_outputs()
+
+    def _run_phases(self) -> None:
+        r, sim = self.p.run, self.sim
+        if self.phase == "fixed":
+            sim.run(max(0, r.steps - sim.step))
+            return
+        if self.phase == "transient":
+            window = int(round(r.steady_window / sim.dt))
+            chunk = r.series_every * max(1, (r.profile_every // r.series_every))
+            while sim.step < r.steps:
+                sim.run(min(chunk, r.steps - sim.step))
+                steady = self.meas.steady_step(window, r.steady_tol) if self.meas else None
+                if steady is not None:
+                    break
+            steady = self.meas.steady_step(window, r.steady_tol) if self.meas else None
+            self.steady_at = steady
+            if steady is None:
+                return  # not steady within run.steps: nothing is averaged (reported)
+            self.phase = "averaging"
+            first = sim.step + (-sim.step) % r.profile_every
+            self.meas.average_from = first
+            self.average_end = first + r.average_steps
+        end = getattr(self, "average_end", None) or (self.meas.average_from + r.average_steps)
+        sim.run(max(0, end - sim.step))
+
+    def write_outputs(self) -> dict:
+        sim, sc, out = self.sim, self.sim.scene, self.out
+        snap = sim.snapshot()
+        meta = sim.meta()
+        io.write_state(os.path.join(out, "final_state.npz"), sim.state_arrays(snap), meta)
+        io.write_xyz(os.path.join(out, "final_state.xyz"), snap["x"], snap["v"], sc.n_flow,
+                     sc.wall_id, sc.box, sc.y_lo, snap["step"], snap["time"])
+        if self.meas:
+            res = self.meas.results()
+            scalars = {k: v for k, v in res.items() if k not in ("series", "profile")}
+            if self.p.run.until_steady:
+                scalars["steady_step"] = self.meas.steady_step(
+                    int(round(self.p.run.steady_window / sim.dt)), self.p.run.steady_tol)
+            scalars["average_from_step"] = int(min(self.meas.average_from, sim.step))
+            meta["measurements"] = scalars
+            io.write_profile(os.path.join(out, "timeseries"), res["series"], meta)
+            if res["samples"]:
+                io.write_profile(os.path.join(out, "profile"), res["profile"], meta)
+                from render.plots import plot_run
+
+                x, v = sim.flowing()
+                plot_run(os.path.join(out, "profile.png"), res["profile"], x, v, sc)
+        io.write_json(os.path.join(out, "summary.json"), meta)
+        return meta
+
+
+def run_job(p: Params, resume: str | None = None) -> dict:
+    """Run validated parameters ``p`` (continuing the checkpoint in ``resume``, if given) and
+    write summary.json, final_state.{npz,xyz}, checkpoint.npz and, for the shear cell,
+    timeseries.{csv,npz}, profile.{csv,npz} and profile.png.  Returns the summary dict."""
+    return Job(p, resume).run()
+
+
+def resume_params(folder: str) -> Params:
+    """The parameters a checkpoint was written with (unvalidated, for overrides)."""
+    _, meta = io.read_state(os.path.join(folder, CHECKPOINT))
+    p = Params.from_dict(meta["params"])
+    p.run.out = folder
+    return p

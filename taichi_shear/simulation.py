@@ -33,6 +33,14 @@ GROWTH = 1.5
 """Factor by which a capacity that overflowed is grown beyond the size the build needed."""
 
 
+class RunInterrupted(RuntimeError):
+    """SIGINT or SIGTERM asked the run to stop; it stopped at a step boundary (``step``)."""
+
+    def __init__(self, step: int, signal_name: str):
+        self.step, self.signal_name = step, signal_name
+        super().__init__(f"{signal_name} at step {step}")
+
+
 class SimulationError(RuntimeError):
     """A guard stopped the run: ``step`` (the step that failed), ``sphere``, ``cause``, ``value``;
     ``saved`` is the path of the last good state, if one was written."""
@@ -88,6 +96,7 @@ class Simulation:
         self.observers: list[tuple[int, Callable]] = []
         self.timings = {"jit_s": 0.0, "run_s": 0.0, "steps": 0}
         self.overflows = 0
+        self.stop_requested: str | None = None  # set by a signal handler; checked between launches
         self.row_capacity = 48
         self.engine = self._new_engine(self.row_capacity)
         self.engine.load(self.scene.x, self.scene.v)
@@ -95,6 +104,7 @@ class Simulation:
         self.engine.prime()
         self.engine.advance(0)  # compiles the stepping kernel, so its JIT time is counted apart
         self.timings["jit_s"] = time.perf_counter() - t0
+        self.engine.take_wall_forces()  # priming is not a step: start the wall sums empty
         self.engine.keep_good()
         self._raise_on_guard()
 
@@ -118,6 +128,8 @@ class Simulation:
         new.load(old.positions(), old.velocities(), old.accelerations())
         new.steps[None] = old.steps[None]
         new.nl.builds[None] = old.nl.builds[None]
+        new.wall_force.from_numpy(old.wall_force.to_numpy())
+        new.wall_steps0 = old.wall_steps0
         self.engine = new
         new.finish_interrupted_step()
 
@@ -128,6 +140,20 @@ class Simulation:
         self.engine.load(np.asarray(x, float), np.asarray(v, float))
         self.engine.keep_good()
         self.engine.prime()
+        self._raise_on_guard()
+
+    def restore(self, x: np.ndarray, v: np.ndarray, acc: np.ndarray, step: int,
+                wall_force: np.ndarray | None = None, wall_steps: int = 0) -> None:
+        """Continue from a checkpointed step boundary: the state exactly as saved (the
+        accelerations are not recomputed) and a fresh neighbour list.  The forces do not depend
+        on when the list was built, so the run goes on bit for bit as if never interrupted."""
+        eng = self.engine
+        eng.load(np.asarray(x), np.asarray(v), np.asarray(acc))
+        eng.steps[None] = int(step)
+        eng.rebuild()
+        eng.wall_force.from_numpy(np.zeros((2, 3)) if wall_force is None else wall_force)
+        eng.wall_steps0 = int(step) - int(wall_steps)
+        eng.keep_good()
         self._raise_on_guard()
 
     @property
@@ -187,6 +213,10 @@ class Simulation:
                     fn(self)
             if progress:
                 progress.update()
+            if self.stop_requested:
+                if progress:
+                    progress.close()
+                raise RunInterrupted(self.step, self.stop_requested)
         if progress:
             progress.close()
         return self.timing_summary()

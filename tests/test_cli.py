@@ -20,7 +20,8 @@ def run_cli(*args, cwd=None):
 
 def test_run_writes_all_outputs(tmp_path):
     out = tmp_path / "run"
-    r = run_cli("run", QUICK, "--steps", "3000", "--sample_every", "500", "--out", str(out),
+    r = run_cli("run", QUICK, "--steps", "3000", "--series_every", "500", "--profile_every", "500",
+                "--sample_from", "0", "--out", str(out),
                 "--n", "1500")
     assert r.returncode == 0, r.stderr
     assert "steps/s" in r.stderr  # progress line

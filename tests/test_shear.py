@@ -5,7 +5,7 @@ import pytest
 from conftest import make_sim
 
 from taichi_shear import backend
-from taichi_shear.measure import ProfileAverager
+from taichi_shear.measure import slice_fields
 
 SMALL = {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "seed": 1}  # mean volume fraction ~0.45
 
@@ -23,14 +23,16 @@ def test_sheared_cell_keeps_a_monotone_velocity_profile():
     walls (0 < u < 1), and the flow is agitated (T > 0 in every slice)."""
     sim = make_sim({**SMALL, "init": "linear", "init_fluct": 0.1}, {"e": 0.8})
     sim.run(30000)
-    av = ProfileAverager(8.0, 10.0, 6.0, 8)
+    us, Ts = [], []
     for _ in range(30):
         sim.run(1000)
-        av.sample(*sim.flowing())
-    prof = av.result()
-    assert np.all(np.diff(prof.u) > 0), prof.u
-    assert 0.0 < prof.u[0] < 0.5 < prof.u[-1] < 1.0
-    assert np.all(prof.T > 0)
+        sf = slice_fields(*sim.flowing(), 8.0, 10.0, 6.0, 8)
+        us.append(sf.u[:, 0])
+        Ts.append(sf.T)
+    u, T = np.mean(us, axis=0), np.mean(Ts, axis=0)
+    assert np.all(np.diff(u) > 0), u
+    assert 0.0 < u[0] < 0.5 < u[-1] < 1.0
+    assert np.all(T > 0)
 
 
 def test_packing_at_rest_is_set_in_motion_by_the_moving_wall():

@@ -1,0 +1,163 @@
+"""Measurements attached to a run (read-only observers, PHYSICS.md "Measured fields").
+
+:class:`Measurements` is called every ``series_every`` steps.  Each call appends to the time series
+(space-averaged temperature, the wall stresses averaged over the interval, the trapped-sphere
+counts); every ``profile_every`` steps from ``average_from`` on it also samples the slice fields.
+:meth:`Measurements.results` turns them into time averages with block-averaged error bars.
+Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoints).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import measure as M
+
+SERIES = ("step", "time", "T", "p_bottom", "p_top", "s_bottom", "s_top", "trapped_bottom",
+          "trapped_top")
+PROFILE_FIELDS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy_contact",
+                  "s_kinetic", "s_contact")
+
+
+class Measurements:
+    """Time series and slice profiles of a shear-cell run (see module doc).
+
+    nslices: slices across 0 <= y <= H; trap_depth: a sphere whose centre is below y = trap_depth
+    (above H - trap_depth) counts as trapped at the bottom (top) wall; blocks: number of blocks of
+    the block averages.
+    """
+
+    def __init__(self, sim, nslices: int = 20, series_every: int = 500,
+                 profile_every: int = 2000, average_from: int = 0, trap_depth: float = 0.0,
+                 blocks: int = 10):
+        if profile_every % series_every:
+            raise ValueError(f"profile_every = {profile_every} must be a multiple of "
+                             f"series_every = {series_every}")
+        sc = sim.scene
+        self.h, self.lx, self.lz = sc.info["H"], sc.box[0], sc.box[2]
+        self.area = self.lx * self.lz
+        self.n_flow = sc.n_flow
+        self.nslices, self.series_every, self.profile_every = nslices, series_every, profile_every
+        self.average_from, self.trap_depth, self.blocks = average_from, trap_depth, blocks
+        self.kn = sim.params.contact.kn
+        self.gamma_pp, self.gamma_wall = sim.params.contact.damping()
+        self.wall_speed = sc.info.get("wall_speed", 1.0)
+        self.nu_nominal = sc.mean_volume_fraction  # N pi/6 over the accessible volume
+        self.series = {k: [] for k in SERIES}
+        self.profiles = {k: [] for k in PROFILE_FIELDS}
+        self.profile_steps: list[int] = []
+        self.trap_since = np.full(self.n_flow, -1, dtype=np.int64)  # step a sphere got trapped
+        self.trap_wall = np.zeros(self.n_flow, dtype=np.int64)
+        self.residence: list[tuple[int, int]] = []  # (wall, steps) of finished trappings
+        sim.attach(series_every, self)
+        sim.engine.take_wall_forces()  # start the wall sums at this step
+
+    # ------------------------------------------------------------------ sampling
+    def __call__(self, sim) -> None:
+        x, v = sim.flowing()
+        step = sim.step
+        total, nsteps = sim.engine.take_wall_forces()
+        f = total / max(nsteps, 1) / self.area  # mean force per area on each wall
+        # the flowing spheres push the bottom wall down and drag it along +x; the top oppositely
+        row = {"step": step, "time": sim.time, "T": M.mean_temperature(x, v, self.h),
+               "p_bottom": -f[0, 1], "p_top": f[1, 1], "s_bottom": f[0, 0], "s_top": -f[1, 0]}
+        status = M.trapped_mask(x[:, 1], self.h, self.trap_depth)
+        row["trapped_bottom"] = int(np.sum(status == 1))
+        row["trapped_top"] = int(np.sum(status == 2))
+        self._track_trapping(status, step)
+        for k in SERIES:
+            self.series[k].append(row[k])
+        if step % self.profile_every == 0 and step >= self.average_from:
+            self._sample_profile(sim, x, v)
+
+    def _track_trapping(self, status: np.ndarray, step: int) -> None:
+        was = self.trap_since >= 0
+        now = status > 0
+        left = was & (~now | (status != self.trap_wall))
+        for i in np.nonzero(left)[0]:
+            self.residence.append((int(self.trap_wall[i]), int(step - self.trap_since[i])))
+        self.trap_since[left] = -1
+        entered = now & (self.trap_since < 0)
+        self.trap_since[entered] = step
+        self.trap_wall[entered] = status[entered]
+
+    def _sample_profile(self, sim, x, v) -> None:
+        eng = sim.engine
+        x_all, v_all = eng.positions(), eng.velocities()
+        contacts = M.contact_list(x_all, v_all, self.n_flow, sim.scene.box, False, self.kn,
+                                  self.gamma_pp, self.gamma_wall, pairs=eng.listed_pairs())
+        sf = M.slice_fields(x, v, self.h, self.lx, self.lz, self.nslices, contacts)
+        vals = {"nu": sf.nu, "u": sf.u[:, 0], "T": sf.T, "sigma_yy": sf.normal_stress,
+                "s": sf.shear_stress, "sigma_yy_kinetic": sf.stress_kinetic[:, 1, 1],
+                "sigma_yy_contact": sf.stress_contact[:, 1, 1],
+                "s_kinetic": -sf.stress_kinetic[:, 0, 1], "s_contact": -sf.stress_contact[:, 0, 1]}
+        for k in PROFILE_FIELDS:
+            self.profiles[k].append(vals[k])
+        self.profile_steps.append(sim.step)
+
+    # ------------------------------------------------------------------ results
+    def series_arrays(self) -> dict:
+        return {k: np.asarray(v) for k, v in self.series.items()}
+
+    def steady_step(self, window_steps: int, tol: float = 0.1) -> int | None:
+        """First step at which the temperature series meets the 10 % criterion over a window
+        of ``window_steps`` steps (M.steady_index), or None."""
+        s = self.series_arrays()
+        w = max(2, window_steps // self.series_every)
+        k = M.steady_index(s["T"], w, tol) if len(s["T"]) >= w else None
+        return None if k is None else int(s["step"][k])
+
+    def results(self) -> dict:
+        """Time-averaged profiles (mean and block-averaged standard error) over the profile
+        samples, the shear rate, wall stresses, slip, trapping and Eq. (27)."""
+        out: dict = {"series": self.series_arrays(), "samples": len(self.profile_steps)}
+        edges = M.slice_edges(self.h, self.nslices)
+        y = 0.5 * (edges[1:] + edges[:-1])
+        prof = {"y": y}
+        if self.profile_steps:
+            for k in PROFILE_FIELDS:
+                mean, err = M.block_average(np.array(self.profiles[k]), self.blocks)
+                prof[k], prof[k + "_err"] = mean, err
+            du = np.array([np.gradient(u, y) for u in self.profiles["u"]])
+            prof["du"], prof["du_err"] = M.block_average(du, self.blocks)
+            out["slip_bottom"], out["slip_top"] = M.slip_velocities(y, prof["u"], self.h,
+                                                                     self.wall_speed)
+            nu_dem = float(np.mean(prof["nu"]))
+            out["nu_mean_profile"] = nu_dem
+            # Eq. (27) with the cell's nominal mean volume fraction (0.44 in the paper, psi = pi/3)
+            out["trapped_thickness_eq27"] = M.trapped_thickness_eq27(self.n_flow, self.lx,
+                                                                     self.lz, nu_dem,
+                                                                     self.nu_nominal)
+        out["profile"] = prof
+        s = out["series"]
+        avg = s["step"] >= self.average_from if len(s["step"]) else np.zeros(0, bool)
+        for k in ("p_bottom", "p_top", "s_bottom", "s_top", "T", "trapped_bottom",
+                  "trapped_top"):
+            if avg.sum() >= 2:
+                mean, err = M.block_average(s[k][avg], self.blocks)
+                out[k], out[k + "_err"] = float(mean), float(err)
+        if "trapped_bottom" in out:
+            out["trapped_thickness_count"] = 0.5 * (out["trapped_bottom"]
+                                                    + out["trapped_top"]) / self.area
+        res = np.array(self.residence, dtype=float).reshape(-1, 2)
+        out["residence_steps"] = {"finished": int(len(res)),
+                                  "mean": float(res[:, 1].mean()) if len(res) else float("nan"),
+                                  "ongoing": int(np.sum(self.trap_since >= 0))}
+        return out
+
+    # ------------------------------------------------------------------ checkpoints
+    def state(self) -> dict:
+        st = {f"series_{k}": np.asarray(v) for k, v in self.series.items()}
+        for k, v in self.profiles.items():
+            st[f"profile_{k}"] = np.asarray(v).reshape(-1, self.nslices)
+        st["profile_steps"] = np.asarray(self.profile_steps, dtype=np.int64)
+        st["trap_since"], st["trap_wall"] = self.trap_since.copy(), self.trap_wall.copy()
+        st["residence"] = np.asarray(self.residence, dtype=np.int64).reshape(-1, 2)
+        return st
+
+    def load_state(self, st: dict) -> None:
+        self.series = {k: list(st[f"series_{k}"]) for k in SERIES}
+        self.profiles = {k: list(st[f"profile_{k}"]) for k in PROFILE_FIELDS}
+        self.profile_steps = [int(s) for s in st["profile_steps"]]
+        self.trap_since, self.trap_wall = st["trap_since"].copy(), st["trap_wall"].copy()
+        self.residence = [tuple(int(a) for a in r) for r in st["residence"]]

@@ -1,0 +1,115 @@
+"""Checkpoints: a run split by a checkpoint and resumed ends bit-identical to the same run
+uninterrupted; SIGTERM writes a checkpoint; SIGKILL leaves the last checkpoint intact; the
+measurements agree with the walls."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+from conftest import make_params
+
+from taichi_shear.io import read_state
+from taichi_shear.runner import CHECKPOINT, Job, resume_params, run_job
+
+SMALL = {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "seed": 3, "init": "linear",
+         "init_fluct": 0.1}
+RUN = {"series_every": 250, "profile_every": 500, "sample_from": 0.25, "checkpoint_every": 1000}
+
+
+def params(out, steps, **run):
+    p = make_params(SMALL, {"e": 0.85}, {**RUN, "steps": steps, "out": str(out), **run})
+    return p.validate()
+
+
+def test_resumed_run_is_bit_identical(tmp_path):
+    whole = run_job(params(tmp_path / "whole", 4000))
+    run_job(params(tmp_path / "split", 2000, sample_from=0.5))  # stops at 2000 with a checkpoint
+    p = resume_params(str(tmp_path / "split"))
+    p.run.steps = 4000
+    p.validate()
+    resumed = run_job(p, resume=str(tmp_path / "split"))
+    assert resumed["step"] == whole["step"] == 4000
+    a, _ = read_state(str(tmp_path / "whole" / "final_state.npz"))
+    b, _ = read_state(str(tmp_path / "split" / "final_state.npz"))
+    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["v"], b["v"])
+    assert np.array_equal(a["acc"], b["acc"])
+    ta = np.load(tmp_path / "whole" / "timeseries.npz")
+    tb = np.load(tmp_path / "split" / "timeseries.npz")
+    for k in ("step", "T", "p_bottom", "s_top"):
+        assert np.array_equal(ta[k], tb[k]), k
+
+
+def test_sigterm_writes_a_checkpoint_and_the_run_resumes(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "taichi_shear.cli", "run", "--n", "412", "--lx", "10",
+           "--lz", "6", "--h", "8", "--steps", "100000000", "--checkpoint_every", "0",
+           "--out", str(out), "--progress", "false"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(10.0)  # compile and run a while
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "checkpoint written" in err and "--resume" in err
+    state, meta = read_state(str(out / CHECKPOINT))
+    assert 0 < int(state["step"]) < 100000000
+    p = resume_params(str(out))
+    assert p.scene.n == 412 and p.run.out == str(out)
+
+
+def test_sigkill_keeps_the_last_checkpoint_whole(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "taichi_shear.cli", "run", "--n", "412", "--lx", "10",
+           "--lz", "6", "--h", "8", "--steps", "100000000", "--checkpoint_every", "500",
+           "--series_every", "250", "--profile_every", "500", "--out", str(out),
+           "--progress", "false"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (out / CHECKPOINT).exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)  # several more checkpoints get written meanwhile
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    state, meta = read_state(str(out / CHECKPOINT))  # complete and readable
+    assert int(state["step"]) % 500 == 0 and int(state["step"]) > 0
+    assert np.all(np.isfinite(state["x"]))
+    # what was lost is at most one checkpoint interval: the file names the last step written
+    assert meta["step"] == int(state["step"])
+
+
+def test_slice_stresses_agree_with_the_walls(tmp_path):
+    """Steady-ish sheared cell: the slice-averaged normal and shear stresses equal the forces
+    per area on the walls within three combined standard errors (momentum balance: both are
+    uniform across the gap in a steady plane shear)."""
+    p = params(tmp_path / "s", 40000, sample_from=0.5, checkpoint_every=0)
+    job = Job(p)
+    job.run()
+    res = job.meas.results()
+    prof = res["profile"]
+    inner = slice(2, -2)  # away from the walls' gaps
+    for slice_key, wall_keys in (("sigma_yy", ("p_bottom", "p_top")),
+                                 ("s", ("s_bottom", "s_top"))):
+        slice_mean = prof[slice_key][inner].mean()
+        slice_err = np.sqrt(np.sum(prof[slice_key + "_err"][inner] ** 2)) / len(
+            prof[slice_key][inner])
+        for wk in wall_keys:
+            combined = np.hypot(slice_err, res[wk + "_err"])
+            assert abs(slice_mean - res[wk]) < 3 * combined + 1e-12, (slice_key, wk)
+        assert res[wall_keys[0]] > 0
+    # the two walls carry the same stress (momentum balance) within their errors
+    assert abs(res["p_bottom"] - res["p_top"]) < 3 * np.hypot(res["p_bottom_err"], res["p_top_err"])
+
+
+def test_until_steady_mode(tmp_path):
+    p = params(tmp_path / "u", 60000, until_steady=True, steady_window=2.0,
+               average_steps=4000, checkpoint_every=0)
+    job = Job(p)
+    summary = job.run()
+    m = summary["measurements"]
+    assert m["steady_step"] is not None and m["samples"] >= 8
+    assert m["average_from_step"] >= m["steady_step"]
+    assert summary["step"] == m["average_from_step"] + 4000
+    assert os.path.exists(tmp_path / "u" / "profile.csv")
