@@ -89,6 +89,26 @@ def measure_jit(args) -> dict:
     return out
 
 
+def measurement_cost(sim, steps: int, repeats: int) -> tuple[float, float]:
+    """Median steps/s with and without the default Measurements attached, runs interleaved."""
+    from .observers import Measurements
+    from .params import RunParams
+
+    defaults = RunParams()
+    bare = list(sim.observers)
+    Measurements(sim, defaults.slices, defaults.series_every, defaults.profile_every, 0)
+    measured = list(sim.observers)
+    rates = {"with": [], "without": []}
+    for _ in range(repeats):
+        for label, obs in (("without", bare), ("with", measured)):
+            sim.observers = obs
+            t0 = time.perf_counter()
+            sim.run(steps)
+            rates[label].append(steps / (time.perf_counter() - t0))
+    sim.observers = bare
+    return statistics.median(rates["with"]), statistics.median(rates["without"])
+
+
 def measure_launch_costs(n: int = 3472, reps: int = 2000) -> dict:
     """Microseconds per launch of: an empty kernel, one parallel top-level loop over n items,
     and the same loop serialized; median of 5 batches of ``reps`` launches."""
@@ -141,12 +161,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT measurement")
     ap.add_argument("--no-launch", action="store_true", help="skip the launch-cost measurement")
+    ap.add_argument("--no-measure", action="store_true",
+                    help="skip the cost of the measurements at their default intervals")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.jit_probe:
         return jit_probe(args)
 
     from .io import machine_info
+    from .params import RunParams
     from .simulation import Simulation
 
     print("# taichi-shear bench")
@@ -194,6 +217,11 @@ def main(argv: list[str] | None = None) -> int:
         jit = measure_jit(args)
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
               f"{jit['warm']:.2f} s")
+    if not args.no_measure:
+        with_m, without = measurement_cost(sim, args.steps, args.repeats)
+        print(f"measurements at the default intervals (series every {RunParams().series_every}, "
+              f"profiles every {RunParams().profile_every} steps): {with_m:,.0f} against {without:,.0f} steps/s without, "
+              f"overhead {100 * (without / with_m - 1):.1f} % (medians, interleaved)")
     if not args.no_launch:
         lc = measure_launch_costs()
         print(f"kernel launch cost ({args.threads} thread(s)), us per launch: " +

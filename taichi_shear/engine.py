@@ -473,7 +473,10 @@ class Engine:
         nl = self.nl
         if self.mode == "serial":
             n = int(nl.n_pairs[None])
-            return nl.pair_i.to_numpy()[:n], nl.pair_j.to_numpy()[:n]
+            pi, pj = np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32)
+            if n:
+                self._copy_pairs(n, pi, pj)
+            return pi.astype(np.int64), pj.astype(np.int64)
         count, nbr = nl.count.to_numpy()[: self.n_flow], nl.nbr.to_numpy()[: self.n_flow]
         i = np.repeat(np.arange(self.n_flow), count)
         j = nbr[np.arange(nbr.shape[1])[None, :] < count[:, None]]
@@ -483,10 +486,10 @@ class Engine:
     def take_wall_forces(self) -> tuple[np.ndarray, int]:
         """(summed force (2, 3) of the flowing spheres on the bottom and top walls, number of
         steps summed), then reset the sums."""
-        total = self.wall_force.to_numpy().astype(np.float64)
-        steps = int(self.steps[None]) - self.wall_steps0
-        self.wall_force.fill(0.0)
-        self.wall_steps0 = int(self.steps[None])
+        total = np.empty((2, 3), dtype=np.float64)
+        self._take_wall(total)
+        step = int(self.steps[None])
+        steps, self.wall_steps0 = step - self.wall_steps0, step
         return total, steps
 
     def good_state(self) -> dict:
@@ -504,18 +507,48 @@ class Engine:
         if acc is not None:
             self.acc.from_numpy(_padded(acc, self.acc.shape[0], self.dtype))
 
+    # Copies out go through small kernels writing into NumPy arrays (serialized in serial
+    # mode): Field.to_numpy launches a parallel loop, which costs ~0.5 ms a call on this CPU.
+    @ti.kernel
+    def _copy_vectors(self, src: ti.template(), n: ti.i32, out: ti.types.ndarray()):
+        ti.loop_config(serialize=self.mode == "serial")
+        for i in range(n):
+            for k in ti.static(range(3)):
+                out[i, k] = src[i][k]
+
+    @ti.kernel
+    def _copy_pairs(self, n: ti.i32, out_i: ti.types.ndarray(), out_j: ti.types.ndarray()):
+        ti.loop_config(serialize=True)
+        for p in range(n):
+            out_i[p] = self.nl.pair_i[p]
+            out_j[p] = self.nl.pair_j[p]
+
+    @ti.kernel
+    def _take_wall(self, out: ti.types.ndarray()):
+        ti.loop_config(serialize=True)
+        for w in range(2):
+            for k in ti.static(range(3)):
+                out[w, k] = self.wall_force[w][k]
+            self.wall_force[w] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+
+    def _vectors(self, field, n: int) -> np.ndarray:
+        out = np.empty((n, 3), dtype=np.float64 if self.dtype == ti.f64 else np.float32)
+        if n:
+            self._copy_vectors(field, n, out)
+        return out.astype(np.float64, copy=False)
+
     def positions(self) -> np.ndarray:
-        return self.x.to_numpy()[: self.n_all].astype(np.float64)
+        return self._vectors(self.x, self.n_all)
 
     def velocities(self) -> np.ndarray:
-        return self.v.to_numpy()[: self.n_all].astype(np.float64)
+        return self._vectors(self.v, self.n_all)
 
     def accelerations(self) -> np.ndarray:
-        return self.acc.to_numpy()[: self.n_flow].astype(np.float64)
+        return self._vectors(self.acc, self.n_flow)
 
     def forces(self) -> np.ndarray:
         """Contact forces (n_flow, 3) of the last force evaluation."""
-        return self.frc.to_numpy()[: self.n_flow].astype(np.float64)
+        return self._vectors(self.frc, self.n_flow)
 
 
 def _padded(a: np.ndarray, n: int, dtype) -> np.ndarray:

@@ -226,7 +226,7 @@ class RunParams:
     progress: bool = spec(True, bool, doc="show a progress line on stderr")
     out: str = spec("runs/shear", str, doc="output folder")
     slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the profiles across 0 <= y <= H")
-    series_every: int = spec(500, int, lo=1, hi=10**9,
+    series_every: int = spec(1000, int, lo=1, hi=10**9,
                              doc="steps between time-series samples (T, wall stresses, trapping)")
     profile_every: int = spec(2000, int, lo=1, hi=10**9,
                               doc="steps between profile samples (a multiple of series_every)")
