@@ -220,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_measure:
         with_m, without = measurement_cost(sim, args.steps, args.repeats)
         print(f"measurements at the default intervals (series every {RunParams().series_every}, "
-              f"profiles every {RunParams().profile_every} steps): {with_m:,.0f} against {without:,.0f} steps/s without, "
+              f"profiles every {RunParams().profile_every} steps): {with_m:,.0f} against "
+              f"{without:,.0f} steps/s without, "
               f"overhead {100 * (without / with_m - 1):.1f} % (medians, interleaved)")
     if not args.no_launch:
         lc = measure_launch_costs()

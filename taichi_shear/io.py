@@ -3,8 +3,9 @@ killed run never leaves a half-written file behind.
 
 * ``*.npz`` state: positions ``x`` (n_all, 3), velocities ``v``, accelerations ``acc`` (n_flow, 3),
   ``n_flow``, ``wall_id``, ``step``, ``time``, ``box``, ``y_lo``, and ``meta`` (a JSON string).
-* ``*.xyz``: extended XYZ (OVITO, ASE and ParaView's readers open it): species F (flowing),
-  B (bottom wall), T (top wall); columns pos (d), velo (V), radius (d).
+* ``*.xyz``: extended XYZ (OVITO and ASE open it): species F (flowing), B (bottom wall),
+  T (top wall); columns pos (d), velo (V), radius (d).
+* ``*.vtk``: legacy VTK polydata (ParaView, VisIt): the same points, velocity, radius, kind.
 * ``summary.json``: parameters, derived contact values, geometry, timings, version, machine.
 * ``profile.csv`` / ``profile.npz``: the time-averaged slice profile (header lines start with #).
 """
@@ -81,6 +82,26 @@ def write_xyz(path: str, x: np.ndarray, v: np.ndarray, n_flow: int, wall_id: np.
         for s, p, q in zip(species, x, v):
             fh.write(f"{s} {p[0]:.10g} {p[1]:.10g} {p[2]:.10g} "
                      f"{q[0]:.10g} {q[1]:.10g} {q[2]:.10g} 0.5\n")
+
+
+def write_vtk(path: str, x: np.ndarray, v: np.ndarray, n_flow: int, wall_id: np.ndarray,
+              step: int, time: float) -> None:
+    """Legacy VTK polydata (ASCII) of all spheres for ParaView: points with the point data
+    ``velocity`` (V), ``radius`` (d) and ``kind`` (0 flowing, 1 bottom wall, 2 top wall)."""
+    kind = np.concatenate([np.zeros(n_flow, int), np.asarray(wall_id, int) + 1])
+    n = len(x)
+    with atomic_open(path) as fh:
+        fh.write(f"# vtk DataFile Version 3.0\ntaichi-shear step {step} time {time:.10g}\n"
+                 f"ASCII\nDATASET POLYDATA\nPOINTS {n} double\n")
+        np.savetxt(fh, x, fmt="%.10g")
+        fh.write(f"VERTICES {n} {2 * n}\n")
+        np.savetxt(fh, np.column_stack([np.ones(n, int), np.arange(n)]), fmt="%d")
+        fh.write(f"POINT_DATA {n}\nVECTORS velocity double\n")
+        np.savetxt(fh, v, fmt="%.10g")
+        fh.write("SCALARS radius double 1\nLOOKUP_TABLE default\n")
+        np.savetxt(fh, np.full(n, 0.5), fmt="%g")
+        fh.write("SCALARS kind int 1\nLOOKUP_TABLE default\n")
+        np.savetxt(fh, kind, fmt="%d")
 
 
 def read_xyz(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:

@@ -72,9 +72,11 @@ class Job:
 
     def snapshot(self) -> None:
         sim, sc = self.sim, self.sim.scene
-        path = os.path.join(self.out, "snapshots", f"frame_{sim.step:010d}.xyz")
-        io.write_xyz(path, sim.engine.positions(), sim.engine.velocities(), sc.n_flow,
-                     sc.wall_id, sc.box, sc.y_lo, sim.step, sim.time)
+        base = os.path.join(self.out, "snapshots", f"frame_{sim.step:010d}")
+        x, v = sim.engine.positions(), sim.engine.velocities()
+        io.write_xyz(base + ".xyz", x, v, sc.n_flow, sc.wall_id, sc.box, sc.y_lo, sim.step,
+                     sim.time)
+        io.write_vtk(base + ".vtk", x, v, sc.n_flow, sc.wall_id, sim.step, sim.time)
 
     # ------------------------------------------------------------------ running
     def run(self) -> dict:
@@ -127,6 +129,8 @@ class Job:
         io.write_state(os.path.join(out, "final_state.npz"), sim.state_arrays(snap), meta)
         io.write_xyz(os.path.join(out, "final_state.xyz"), snap["x"], snap["v"], sc.n_flow,
                      sc.wall_id, sc.box, sc.y_lo, snap["step"], snap["time"])
+        io.write_vtk(os.path.join(out, "final_state.vtk"), snap["x"], snap["v"], sc.n_flow,
+                     sc.wall_id, snap["step"], snap["time"])
         if self.meas:
             res = self.meas.results()
             scalars = {k: v for k, v in res.items() if k not in ("series", "profile")}

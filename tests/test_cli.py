@@ -25,8 +25,8 @@ def test_run_writes_all_outputs(tmp_path):
                 "--n", "1500")
     assert r.returncode == 0, r.stderr
     assert "steps/s" in r.stderr  # progress line
-    for name in ("summary.json", "final_state.npz", "final_state.xyz", "profile.csv",
-                 "profile.npz", "profile.png"):
+    for name in ("summary.json", "final_state.npz", "final_state.xyz", "final_state.vtk",
+                 "profile.csv", "profile.npz", "profile.png", "timeseries.csv", "checkpoint.npz"):
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
     assert summary["step"] == 3000
@@ -42,6 +42,10 @@ def test_run_writes_all_outputs(tmp_path):
     prof = np.genfromtxt(out / "profile.csv", delimiter=",", names=True, skip_header=1)
     assert len(prof) == 20 and np.all(np.isfinite(prof["u"]))
     assert not [f for f in os.listdir(out) if f.startswith(".tmp")]  # no half-written files
+    vtk = (out / "final_state.vtk").read_text().splitlines()
+    assert vtk[0].startswith("# vtk DataFile") and vtk[4] == f"POINTS {1500 + 340} double"
+    pts = np.array([[float(t) for t in line.split()] for line in vtk[5:5 + 1840]])
+    assert np.allclose(pts, state["x"], rtol=1e-9)
 
 
 def test_bad_input_is_refused_before_any_work(tmp_path):
