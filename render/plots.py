@@ -62,3 +62,48 @@ def plot_ekt(path: str, results) -> None:
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
     os.replace(tmp, path)
+
+
+def plot_profiles(path: str, profile: dict, h: float, ekt=None, label: str = "DEM") -> None:
+    """Volume fraction, velocity and temperature profiles of a run (with error bars), and the
+    EKT curves of ``ekt`` (an ekt.EKTResult or a list of them) overlaid when given."""
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), sharey=True)
+    y = profile["y"]
+    for a, key in zip(axes, ("nu", "u", "T")):
+        a.errorbar(profile[key], y, xerr=profile.get(key + "_err"), fmt="o", ms=4, label=label)
+    for r in ([] if ekt is None else ekt if isinstance(ekt, (list, tuple)) else [ekt]):
+        if r.success:
+            tag = f"EKT e = {r.e:g}, {r.bc}"
+            axes[0].plot(r.nu, r.y, "-", label=tag)
+            axes[1].plot(r.u, r.y, "-")
+            axes[2].plot(r.T, r.y, "-")
+    axes[0].axvline(0.49, ls="--", c="0.6", lw=0.8)
+    axes[0].set(xlabel=r"$\nu$", ylabel="y / d", ylim=(0, h), title="volume fraction")
+    axes[1].set(xlabel="u / V", title="velocity")
+    axes[2].set(xlabel="T / V$^2$", title="temperature")
+    axes[0].legend(fontsize=8)
+    _save(fig, path)
+
+
+def plot_temperature_history(path: str, time: np.ndarray, temperature: np.ndarray,
+                             haff: bool = False) -> None:
+    """The space-averaged temperature against time on log-log axes (the paper's Fig. 3); with
+    ``haff`` a line of slope -2 (Haff's law) through the last point."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    ok = (time > 0) & (temperature > 0)
+    ax.loglog(time[ok], temperature[ok], "-")
+    if haff and ok.sum() > 1:
+        t1, T1 = time[ok][-1], temperature[ok][-1]
+        tt = np.array([time[ok][0], t1])
+        ax.loglog(tt, T1 * (tt / t1) ** -2.0, "--", c="0.4", label="slope -2")
+        ax.legend()
+    ax.set(xlabel="t / (d/V)", ylabel=r"$\bar T$ / V$^2$", title="mean granular temperature")
+    _save(fig, path)
+
+
+def _save(fig, path: str) -> None:
+    tmp = path + ".tmp.png"
+    fig.tight_layout()
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)

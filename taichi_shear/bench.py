@@ -109,6 +109,45 @@ def measurement_cost(sim, steps: int, repeats: int) -> tuple[float, float]:
     return statistics.median(rates["with"]), statistics.median(rates["without"])
 
 
+def render_costs(sim, steps: int, repeats: int, out_dir: str) -> dict:
+    """Seconds per 1280x720 frame of the cell (side and oblique views) and the slowdown of a run
+    with live frames at the default interval (run.movie_every), interleaved with plain runs."""
+    from render.movie import LiveViewer
+    from render.views import Renderer
+
+    from .params import RunParams
+
+    r = Renderer(sim.scene, 1280, 720)
+    x, v = sim.engine.positions(), sim.engine.velocities()
+    out = {}
+    for view in ("side", "oblique"):
+        r.frame(x, v, view)
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            r.frame(x, v, view)
+            times.append(time.perf_counter() - t0)
+        out[view] = statistics.median(times)
+    every = RunParams().movie_every
+    bare = list(sim.observers)
+    live = LiveViewer(sim, out_dir, every)
+    live(sim)  # compile the renderer outside the timing
+    with_live = list(sim.observers)
+    rates = {"with": [], "without": []}
+    chunk = max(steps, every)
+    for _ in range(repeats):
+        for label, obs in (("without", bare), ("with", with_live)):
+            sim.observers = obs
+            t0 = time.perf_counter()
+            sim.run(chunk)
+            rates[label].append(chunk / (time.perf_counter() - t0))
+    live.close()
+    sim.observers = bare
+    out["every"] = every
+    out["with"], out["without"] = statistics.median(rates["with"]), statistics.median(rates["without"])
+    return out
+
+
 def measure_launch_costs(n: int = 3472, reps: int = 2000) -> dict:
     """Microseconds per launch of: an empty kernel, one parallel top-level loop over n items,
     and the same loop serialized; median of 5 batches of ``reps`` launches."""
@@ -161,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT measurement")
     ap.add_argument("--no-launch", action="store_true", help="skip the launch-cost measurement")
+    ap.add_argument("--no-render", action="store_true",
+                    help="skip the frame time and live-rendering cost")
     ap.add_argument("--no-measure", action="store_true",
                     help="skip the cost of the measurements at their default intervals")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
@@ -223,6 +264,12 @@ def main(argv: list[str] | None = None) -> int:
               f"profiles every {RunParams().profile_every} steps): {with_m:,.0f} against "
               f"{without:,.0f} steps/s without, "
               f"overhead {100 * (without / with_m - 1):.1f} % (medians, interleaved)")
+    if not args.no_render:
+        rc = render_costs(sim, args.steps, args.repeats, tempfile.mkdtemp(prefix="bench-live-"))
+        print(f"render: 1280x720 frame of the cell, side view {rc['side']:.3f} s, oblique "
+              f"{rc['oblique']:.3f} s; live frames every {rc['every']} steps: "
+              f"{rc['with']:,.0f} against {rc['without']:,.0f} steps/s without, overhead "
+              f"{100 * (rc['without'] / rc['with'] - 1):.1f} %")
     if not args.no_launch:
         lc = measure_launch_costs()
         print(f"kernel launch cost ({args.threads} thread(s)), us per launch: " +

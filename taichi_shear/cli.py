@@ -78,23 +78,59 @@ def cmd_bench(argv: list[str]) -> int:
     return bench_main(argv)
 
 
+def cmd_movie(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="taichi-shear movie",
+                                 description="Render a run's saved snapshots into an MP4.")
+    ap.add_argument("run_dir")
+    ap.add_argument("--view", default="side",
+                    choices=("side", "slab", "oblique", "wall_bottom", "wall_top"))
+    ap.add_argument("--color", default="vx", choices=("vx", "fluct", "height", "status"))
+    ap.add_argument("--size", default="1280x720", help="WIDTHxHEIGHT in pixels")
+    ap.add_argument("--fps", type=int, default=20)
+    ap.add_argument("--out", default=None, help="MP4 path (default RUN_DIR/movie_VIEW.mp4)")
+    ap.add_argument("--arch", default="cpu", choices=("cpu", "gpu", "cuda", "vulkan"))
+    args = ap.parse_args(argv)
+    try:
+        width, height = (int(t) for t in args.size.lower().split("x"))
+    except ValueError:
+        print(f"taichi-shear movie: error: --size {args.size!r} must be WIDTHxHEIGHT",
+              file=sys.stderr)
+        return 2
+    from render.movie import movie_from_snapshots
+
+    from . import backend
+
+    backend.init(args.arch, "f64", 2)
+    out = args.out or os.path.join(args.run_dir, f"movie_{args.view}.mp4")
+    try:
+        n = movie_from_snapshots(args.run_dir, out, args.view, args.color, width, height,
+                                 args.fps)
+    except FileNotFoundError as exc:
+        print(f"taichi-shear movie: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{n} frames written to {out}")
+    return 0
+
+
 def cmd_ekt(argv: list[str]) -> int:
     from ekt.cli import main as ekt_main
 
     return ekt_main(argv)
 
 
-COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt}
+COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt,
+            "movie": cmd_movie}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: taichi-shear {run,bench,params,ekt} ...\n"
+        print("usage: taichi-shear {run,bench,params,ekt,movie} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
               "  params  list every parameter with its default, range and unit\n"
-              "  ekt     solve the EKT plane-shear problem (taichi-shear ekt --help)",
+              "  ekt     solve the EKT plane-shear problem (taichi-shear ekt --help)\n"
+              "  movie   render saved snapshots into an MP4 (taichi-shear movie --help)",
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()

@@ -247,6 +247,15 @@ class RunParams:
                                  doc="steps between checkpoints (0: only at the end and on signals)")
     snapshot_every: int = spec(0, int, lo=0, hi=10**12,
                                doc="steps between extended-XYZ snapshots (0: none)")
+    live: bool = spec(False, bool, doc="render live frames (movie MP4 + latest.png) while running")
+    movie_every: int = spec(20000, int, lo=1, hi=10**12, doc="steps between live frames")
+    movie_view: str = spec("side", str,
+                           choices=("side", "slab", "oblique", "wall_bottom", "wall_top"),
+                           doc="view of the live frames")
+    movie_color: str = spec("vx", str, choices=("vx", "fluct", "height", "status"),
+                            doc="colouring of the live frames")
+    movie_width: int = spec(1280, int, lo=16, hi=8192, doc="live frame width (pixels)")
+    movie_height: int = spec(720, int, lo=16, hi=8192, doc="live frame height (pixels)")
 
 
 SECTIONS = {"scene": SceneParams, "contact": ContactParams, "run": RunParams}
@@ -285,7 +294,7 @@ class Params:
         if r.profile_every % r.series_every:
             raise ParameterError(f"run.profile_every = {r.profile_every} must be a multiple of "
                                  f"run.series_every = {r.series_every}")
-        for name in ("checkpoint_every", "snapshot_every"):
+        for name in ("checkpoint_every", "snapshot_every") + (("movie_every",) if r.live else ()):
             val = getattr(r, name)
             if val and val % r.series_every:
                 raise ParameterError(f"run.{name} = {val} must be 0 or a multiple of "

@@ -43,6 +43,12 @@ class Job:
             self.sim.attach(r.checkpoint_every, lambda s: self.checkpoint())
         if r.snapshot_every:
             self.sim.attach(r.snapshot_every, lambda s: self.snapshot())
+        self.live = None
+        if r.live:
+            from render.movie import LiveViewer
+
+            self.live = LiveViewer(self.sim, self.out, r.movie_every, r.movie_view,
+                                   r.movie_color, r.movie_width, r.movie_height)
 
     # ------------------------------------------------------------------ files
     def checkpoint(self) -> str:
@@ -95,6 +101,8 @@ class Job:
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            if self.live:
+                self.live.close()  # the movie is playable whatever stopped the run
         self.checkpoint()
         return self.write_outputs()
 
@@ -140,6 +148,10 @@ class Job:
             scalars["average_from_step"] = int(min(self.meas.average_from, sim.step))
             meta["measurements"] = scalars
             io.write_profile(os.path.join(out, "timeseries"), res["series"], meta)
+            from render.plots import plot_temperature_history
+
+            plot_temperature_history(os.path.join(out, "temperature.png"), res["series"]["time"],
+                                     res["series"]["T"])
             if res["samples"]:
                 io.write_profile(os.path.join(out, "profile"), res["profile"], meta)
                 from render.plots import plot_run

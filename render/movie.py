@@ -1,0 +1,100 @@
+"""Movies and live frames, off-screen (no display is needed anywhere).
+
+* :class:`LiveViewer`: attached to a run, every k steps it renders a frame, appends it to an MP4
+  (imageio with its ffmpeg plugin) and rewrites ``latest.png`` atomically, so a run on a remote
+  machine can be watched by opening that file.
+* :func:`movie_from_snapshots`: renders any view from a run's saved snapshots
+  (``snapshots/frame_*.xyz``), for ``taichi-shear movie``.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+
+import numpy as np
+
+from .views import Renderer
+
+FPS = 20
+
+
+def write_png_atomic(path: str, img: np.ndarray) -> None:
+    import imageio.v3 as iio
+
+    tmp = os.path.join(os.path.dirname(os.path.abspath(path)), "." + os.path.basename(path) + ".tmp")
+    iio.imwrite(tmp, img, extension=".png", compress_level=1)  # fast; latest.png is a preview
+    os.replace(tmp, path)
+
+
+class MovieWriter:
+    """An MP4 of frames of one size (the first frame's; yuv420p needs even sides: padded)."""
+
+    def __init__(self, path: str, fps: int = FPS):
+        import imageio.v2 as imageio
+
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        self.path, self.frames = path, 0
+        self._w = imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
+                                     macro_block_size=1, ffmpeg_log_level="error")
+
+    def append(self, img: np.ndarray) -> None:
+        h, w = img.shape[:2]
+        img = np.pad(img, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+        self._w.append_data(img)
+        self.frames += 1
+
+    def close(self) -> None:
+        self._w.close()
+
+
+class LiveViewer:
+    """Renders the running simulation every ``every`` steps (an observer: it only reads)."""
+
+    def __init__(self, sim, out: str, every: int, view: str = "side", coloring: str = "vx",
+                 width: int = 1280, height: int = 720, fps: int = FPS):
+        self.renderer = Renderer(sim.scene, width, height)
+        self.view, self.coloring = view, coloring
+        self.latest = os.path.join(out, "latest.png")
+        self.movie = MovieWriter(os.path.join(out, f"movie_{view}.mp4"), fps)
+        sim.attach(every, self)
+
+    def __call__(self, sim) -> None:
+        img = self.renderer.frame(sim.engine.positions(), sim.engine.velocities(), self.view,
+                                  self.coloring)
+        self.movie.append(img)
+        write_png_atomic(self.latest, img)
+
+    def close(self) -> None:
+        self.movie.close()
+
+
+def snapshot_files(run_dir: str) -> list[str]:
+    return sorted(glob.glob(os.path.join(run_dir, "snapshots", "frame_*.xyz")))
+
+
+def movie_from_snapshots(run_dir: str, out: str, view: str = "side", coloring: str = "vx",
+                         width: int = 1280, height: int = 720, fps: int = FPS) -> int:
+    """Render every saved snapshot of ``run_dir`` into the MP4 ``out``; returns the frame count."""
+    from taichi_shear.io import read_state, read_xyz
+    from taichi_shear.scenes import Scene
+
+    files = snapshot_files(run_dir)
+    if not files:
+        raise FileNotFoundError(f"no snapshots in {run_dir}/snapshots (run with "
+                                f"--snapshot_every N to save them)")
+    state, meta = read_state(os.path.join(run_dir, "final_state.npz"))
+    sm = meta["scene"]
+    n_flow = int(state["n_flow"])
+    scene = Scene(sm["name"], tuple(sm["box"]), sm["y_lo"], sm["y_hi"], False, True, state["x"],
+                  state["v"], n_flow, state["wall_id"], sm["accessible_volume"],
+                  info={k: sm[k] for k in ("H", "wall_speed") if k in sm})
+    renderer = Renderer(scene, width, height)
+    writer = MovieWriter(out, fps)
+    try:
+        for f in files:
+            _, x, v, _ = read_xyz(f)
+            writer.append(renderer.frame(x, v, view, coloring))
+    finally:
+        writer.close()
+    return writer.frames
