@@ -204,10 +204,23 @@ def main(argv: list[str] | None = None) -> int:
                     help="skip the frame time and live-rendering cost")
     ap.add_argument("--no-measure", action="store_true",
                     help="skip the cost of the measurements at their default intervals")
+    ap.add_argument("--accuracy", action="store_true",
+                    help="speed against error over dt, precision and skin (taichi_shear.accuracy)")
+    ap.add_argument("--plot", default="docs/speed_vs_error.png",
+                    help="with --accuracy: where to save the speed-error plot")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.jit_probe:
         return jit_probe(args)
+    if args.accuracy:
+        from .accuracy import run_table
+        from .io import machine_info
+
+        mi = machine_info()
+        print(f"# taichi-shear bench --accuracy\nmachine: {mi['processor']}, {mi['cores']} cores, "
+              f"{time.strftime('%Y-%m-%d %H:%M')}")
+        run_table(plot=args.plot)
+        return 0
 
     from .io import machine_info
     from .params import RunParams

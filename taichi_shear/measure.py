@@ -219,6 +219,8 @@ def trapped_mask(y: np.ndarray, h: float, depth: float = 0.0) -> np.ndarray:
 def trapped_thickness_eq27(n: int, lx: float, lz: float, nu_dem: float, nu_ref: float = 0.44):
     """Eq. (27): Delta = N / (2 Lx Lz) (1 - nu_DEM / nu_ref), the trapped spheres per unit wall
     area implied by the drop of the measured mean volume fraction below nu_ref."""
+    if nu_ref <= 0:
+        return float("nan")  # an empty cell
     return n / (2.0 * lx * lz) * (1.0 - nu_dem / nu_ref)
 
 

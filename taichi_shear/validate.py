@@ -4,8 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contact import SPHERE_MASS
 from .params import Params
 from .simulation import Simulation
+from .space import displacement_np
+
+
+def total_energy(sim) -> tuple[float, float]:
+    """(kinetic + elastic energy, elastic part) of every flowing sphere, from a snapshot
+    (brute-force pairs with the minimum image: an independent check of the engine)."""
+    x, v = sim.engine.positions(), sim.engine.velocities()
+    n = sim.scene.n_flow
+    ke = 0.5 * SPHERE_MASS * float(np.einsum("ij,ij->", v[:n], v[:n]))
+    pe = 0.0
+    for i in range(n):
+        d = displacement_np(x[i], x[i + 1:], sim.scene.box, sim.scene.periodic_y)
+        r = np.sqrt(np.einsum("ij,ij->i", d, d))
+        delta = np.clip(1.0 - r, 0.0, None)
+        pe += 0.5 * sim.params.contact.kn * float(np.sum(delta**2))
+    return ke + pe, pe
 
 
 def collisions(partner: str, e: float, e_wall: float | None = None, speed: float = 1.0,

@@ -19,18 +19,7 @@ from conftest import make_sim
 
 from taichi_shear.contact import SPHERE_MASS
 from taichi_shear.space import displacement_np
-
-
-def total_energy(sim):
-    x, v = sim.engine.positions(), sim.engine.velocities()
-    ke = 0.5 * SPHERE_MASS * np.einsum("ij,ij->", v, v)
-    pe = 0.0
-    for i in range(len(x) - 1):
-        d = displacement_np(x[i], x[i + 1:], sim.scene.box, True)
-        r = np.sqrt(np.einsum("ij,ij->i", d, d))
-        delta = np.clip(1.0 - r, 0.0, None)
-        pe += 0.5 * sim.params.contact.kn * np.sum(delta**2)
-    return ke + pe, pe
+from taichi_shear.validate import total_energy
 
 
 @pytest.mark.parametrize("mode", ["serial", "parallel"])
