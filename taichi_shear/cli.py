@@ -112,6 +112,44 @@ def cmd_movie(argv: list[str]) -> int:
     return 0
 
 
+def cmd_plot(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="taichi-shear plot",
+                                 description="Plot a run's profiles, with EKT curves if asked.")
+    ap.add_argument("run_dir")
+    ap.add_argument("--ekt", default=None, choices=("richman", "corrected", "neutral"),
+                    help="overlay the EKT solution with these wall conditions, for the run's "
+                         "e, psi, H and measured mean volume fraction")
+    ap.add_argument("--out", default=None, help="PNG path (default RUN_DIR/profiles_ekt.png)")
+    args = ap.parse_args(argv)
+    import json
+
+    import numpy as np
+
+    from render.plots import plot_profiles
+
+    path = os.path.join(args.run_dir, "profile.npz")
+    if not os.path.exists(path):
+        print(f"taichi-shear plot: error: no profile.npz in {args.run_dir}", file=sys.stderr)
+        return 2
+    with np.load(path) as z:
+        prof = {k: z[k] for k in z.files if k != "header"}
+        meta = json.loads(str(z["header"]))
+    h = meta["scene"]["H"]
+    ekt_result = None
+    if args.ekt:
+        from ekt import solve
+
+        ekt_result = solve(meta["params"]["contact"]["e"], meta["scene"]["psi"],
+                           float(np.mean(prof["nu"])), h, bc=args.ekt)
+        if not ekt_result.success:
+            print(f"taichi-shear plot: EKT did not converge: {ekt_result.message}",
+                  file=sys.stderr)
+    out = args.out or os.path.join(args.run_dir, "profiles_ekt.png")
+    plot_profiles(out, prof, h, ekt=ekt_result)
+    print(f"written {out}")
+    return 0
+
+
 def cmd_ekt(argv: list[str]) -> int:
     from ekt.cli import main as ekt_main
 
@@ -119,18 +157,19 @@ def cmd_ekt(argv: list[str]) -> int:
 
 
 COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt,
-            "movie": cmd_movie}
+            "movie": cmd_movie, "plot": cmd_plot}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: taichi-shear {run,bench,params,ekt,movie} ...\n"
+        print("usage: taichi-shear {run,bench,params,ekt,movie,plot} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
               "  params  list every parameter with its default, range and unit\n"
               "  ekt     solve the EKT plane-shear problem (taichi-shear ekt --help)\n"
-              "  movie   render saved snapshots into an MP4 (taichi-shear movie --help)",
+              "  movie   render saved snapshots into an MP4 (taichi-shear movie --help)\n"
+              "  plot    a run's profiles with EKT curves (taichi-shear plot --help)",
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()

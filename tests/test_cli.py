@@ -56,3 +56,13 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
     assert not out.exists()
     r = run_cli("run", "--colour", "red")
     assert r.returncode != 0
+
+
+def test_plot_with_ekt_overlay(tmp_path):
+    out = tmp_path / "run"
+    r = run_cli("run", QUICK, "--steps", "2000", "--series_every", "500", "--profile_every", "500",
+                "--sample_from", "0", "--out", str(out), "--progress", "false")
+    assert r.returncode == 0, r.stderr
+    r = run_cli("plot", str(out), "--ekt", "corrected")
+    assert r.returncode == 0, r.stderr
+    assert (out / "profiles_ekt.png").stat().st_size > 1000

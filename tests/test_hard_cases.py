@@ -96,8 +96,9 @@ def test_nearly_jammed_layer_against_large_bumps():
 
 @pytest.mark.parametrize("n", [0, 1, 2])
 def test_very_small_systems_and_the_empty_cell(n, tmp_path):
-    from taichi_shear.runner import run_job
     from conftest import make_params
+
+    from taichi_shear.runner import run_job
 
     p = make_params({"n": n, "lx": 6.0, "lz": 6.0, "h": 4.0, "init": "linear"}, {"e": 0.8},
                     {"steps": 2000, "series_every": 500, "profile_every": 500,
