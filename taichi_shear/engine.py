@@ -12,21 +12,28 @@ One step (velocity Verlet; the dashpot sees the predicted velocity v_pred = v + 
    bounded by the running sum of max_i |v_i| dt, exceeds skin/2 (conservative: never late).
 3. forces, every flowing sphere: F(x, v_pred) with v_pred = v + dt/2 a_old;
    guard: an overlap beyond ``max_overlap``.
-4. kick, every flowing sphere: a <- F/m;  v <- v + dt/2 a.
+4. kick, every flowing sphere: a <- F/m;  v <- v + dt/2 a.  Within a launch this kick is fused
+   with the next step's drift (one pass over the spheres); the last kick closes the launch, so
+   between launches the state is at a step boundary.
 
-Using v_pred rather than the half-step velocity in the dashpot keeps the measured restitution close
-to e whatever the phase of the contact (../shared/peers/TAICHI-CPU-NOTES.md; tested).
+Using v_pred rather than the half-step velocity in the dashpot brings the measured restitution of
+a pair within 0.5 % of e at t_c/30 for e >= 0.5 (docs/accuracy.md; tests/test_contact.py).
+The force of the flowing spheres on each wall is summed every step (``wall_force``) for the
+wall stresses.
 
 Two modes run the same per-sphere functions:
 
 * ``serial`` (CPU default): ``advance(n)`` runs n whole steps inside one kernel whose outer loop is
-  serialized, with a half neighbour list (each flowing pair once, Newton's third law).  On a CPU a
-  parallel loop costs 60-95 us to launch, about a whole step of the paper's cell, so one launch per
-  n steps on one thread beats parallel loops there.
+  serialized, over a half neighbour list flattened into (i, j) pairs (each flowing pair once,
+  Newton's third law).  On this CPU a parallel loop costs ~100 us to launch, more than a whole
+  step of the paper's cell, so one launch per n steps on one thread beats parallel loops.
 * ``parallel`` (GPU, or several CPU threads): one step is a few parallel top-level loops over a
   full neighbour list, each sphere summing its own force (no atomics, no races).
 
-Within a mode the trajectory is bit-identical run to run (rows of the list are sorted by index).
+The trajectory is bit-identical run to run and between the two modes: rows of the list are sorted
+by index and every sphere receives its force terms in the same order (flat walls, then partners
+by increasing index); the forces do not depend on when the list was built, so neither the skin
+nor a restart from a checkpoint changes them.
 """
 
 import numpy as np

@@ -22,6 +22,9 @@ import numpy as np
 from . import walls as W
 from .space import displacement_np
 
+SPHERE_VOLUME = math.pi / 6.0
+"""Volume of a sphere of diameter 1 (d^3)."""
+
 MAX_JITTER = 0.1
 """Largest random displacement (d) of a lattice site."""
 
@@ -54,10 +57,7 @@ class Scene:
     @property
     def mean_volume_fraction(self) -> float:
         """Flowing-sphere volume over the accessible volume."""
-        return self.n_flow * W.SPHERE_VOLUME / self.accessible_volume
-
-
-W.SPHERE_VOLUME = math.pi / 6.0
+        return self.n_flow * SPHERE_VOLUME / self.accessible_volume
 
 
 def _lattice(lx: float, ly: float, lz: float, y0: float, periodic_y: bool, n: int):
@@ -261,7 +261,7 @@ def periodic_box(n: int, phi: float, temperature: float = 1.0, seed: int = 0) ->
     """N spheres in a periodic cube of side (n (pi/6) / phi)^(1/3) with Gaussian velocities of
     temperature T (V^2, per component variance) and zero total momentum."""
     rng = np.random.default_rng(seed)
-    side = (n * W.SPHERE_VOLUME / phi) ** (1.0 / 3.0)
+    side = (n * SPHERE_VOLUME / phi) ** (1.0 / 3.0)
     x = place_flowing(rng, n, side, side, side, 0.0, True)
     v = rng.normal(0.0, math.sqrt(temperature), (n, 3))
     v -= v.mean(axis=0)
