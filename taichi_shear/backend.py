@@ -31,7 +31,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
             "offline_cache": bool(offline_cache), "debug": bool(debug)}
     if _current is not None and all(_current[k] == v for k, v in want.items()):
         return _current
-    ti_arch = {"cpu": ti.cpu, "gpu": ti.gpu, "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
+    ti_arch = {"cpu": ti.cpu, "gpu": _pick_gpu(), "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
     ti.init(
         arch=ti_arch,
         default_fp=PRECISIONS[precision],
@@ -44,6 +44,20 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
     _current = dict(want)
     _current["backend"] = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     return _current
+
+
+def _pick_gpu():
+    """CUDA if its driver library is present, else Vulkan if its loader is, else the CPU with a
+    warning.  (Taichi 1.7's own ti.gpu probing crashed on a machine with neither.)"""
+    import ctypes.util
+    import sys
+
+    if ctypes.util.find_library("cuda"):
+        return ti.cuda
+    if ctypes.util.find_library("vulkan"):
+        return ti.vulkan
+    sys.stderr.write("taichi-shear: no CUDA or Vulkan driver found: --arch gpu runs on the CPU\n")
+    return ti.cpu
 
 
 def current() -> "dict | None":

@@ -66,3 +66,15 @@ def test_plot_with_ekt_overlay(tmp_path):
     r = run_cli("plot", str(out), "--ekt", "corrected")
     assert r.returncode == 0, r.stderr
     assert (out / "profiles_ekt.png").stat().st_size > 1000
+
+
+def test_arch_gpu_runs_the_parallel_path_or_falls_back_to_the_cpu(tmp_path):
+    """--arch gpu picks CUDA, else Vulkan, else the CPU with a warning (never a crash); the
+    parallel stepping mode runs either way."""
+    out = tmp_path / "gpu"
+    r = run_cli("run", QUICK, "--arch", "gpu", "--steps", "300", "--n", "500", "--series_every",
+                "100", "--profile_every", "100", "--out", str(out), "--progress", "false")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mode"] == "parallel" and summary["step"] == 300
+    assert summary["backend"]["backend"] in ("x64", "arm64", "cuda", "vulkan")
