@@ -150,6 +150,12 @@ def cmd_plot(argv: list[str]) -> int:
     return 0
 
 
+def cmd_sweep(argv: list[str]) -> int:
+    from .sweep import main as sweep_main
+
+    return sweep_main(argv)
+
+
 def cmd_ekt(argv: list[str]) -> int:
     from ekt.cli import main as ekt_main
 
@@ -157,19 +163,20 @@ def cmd_ekt(argv: list[str]) -> int:
 
 
 COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt,
-            "movie": cmd_movie, "plot": cmd_plot}
+            "movie": cmd_movie, "plot": cmd_plot, "sweep": cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: taichi-shear {run,bench,params,ekt,movie,plot} ...\n"
+        print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
               "  params  list every parameter with its default, range and unit\n"
               "  ekt     solve the EKT plane-shear problem (taichi-shear ekt --help)\n"
               "  movie   render saved snapshots into an MP4 (taichi-shear movie --help)\n"
-              "  plot    a run's profiles with EKT curves (taichi-shear plot --help)",
+              "  plot    a run's profiles with EKT curves (taichi-shear plot --help)\n"
+              "  sweep   many runs, one per core, resumable (taichi-shear sweep --help)",
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()
