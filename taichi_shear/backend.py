@@ -31,7 +31,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
             "offline_cache": bool(offline_cache), "debug": bool(debug)}
     if _current is not None and all(_current[k] == v for k, v in want.items()):
         return _current
-    ti_arch = {"cpu": ti.cpu, "gpu": _pick_gpu(), "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
+    ti_arch = _pick_gpu() if arch == "gpu" else {"cpu": ti.cpu, "cuda": ti.cuda,
+                                                  "vulkan": ti.vulkan}[arch]
     ti.init(
         arch=ti_arch,
         default_fp=PRECISIONS[precision],
