@@ -234,8 +234,9 @@ class RunParams:
                               doc="fraction of run.steps before profiles are averaged")
     until_steady: bool = spec(False, bool,
                               doc="run until the 10 % steady criterion holds, then average")
-    steady_window: float = spec(20.0, float, lo=0.0, lo_open=True, unit="d/V",
-                                doc="window of the steady-state criterion")
+    steady_window: float = spec(200.0, float, lo=0.0, lo_open=True, unit="d/V",
+                                doc="window of the steady-state criterion (long: at e = 0.5 the "
+                                    "flow still drifts after 400 d/V)")
     steady_tol: float = spec(0.1, float, lo=0.0, hi=1.0, lo_open=True,
                              doc="allowed relative fluctuation of T about its window mean")
     average_steps: int = spec(100_000, int, lo=1, hi=10**12,
