@@ -120,7 +120,6 @@ class Job:
                 if steady is not None:
                     break
             steady = self.meas.steady_step(window, r.steady_tol) if self.meas else None
-            self.steady_at = steady
             if steady is None:
                 return  # not steady within run.steps: nothing is averaged (reported)
             self.phase = "averaging"
