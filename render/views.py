@@ -114,11 +114,9 @@ def sphere_colors(x: np.ndarray, v: np.ndarray, n_flow: int, h: float, coloring:
     elif coloring == "height":
         val, lo, hi, cmap, label = xf[:, 1], 0.0, h, "cividis", "y / d"
     else:
-        nsl = 20
-        k = np.clip((xf[:, 1] / h * nsl).astype(int), 0, nsl - 1)
-        cnt = np.maximum(np.bincount(k, minlength=nsl), 1)
-        mean = np.stack([np.bincount(k, vf[:, c], nsl) for c in range(3)], 1) / cnt[:, None]
-        val = np.linalg.norm(vf - mean[k], axis=1)
+        from taichi_shear.measure import local_mean_velocity
+
+        val = np.linalg.norm(vf - local_mean_velocity(xf, vf, h), axis=1)
         lo, hi, cmap, label = 0.0, max(float(np.percentile(val, 99)) if len(val) else 1.0,
                                        1e-12), "magma", "|v - u| / V"
     rgb[:n_flow] = matplotlib.colormaps[cmap](np.clip((val - lo) / (hi - lo), 0, 1))[:, :3]

@@ -97,10 +97,15 @@ def measurement_cost(sim, steps: int, repeats: int) -> tuple[float, float]:
     defaults = RunParams()
     bare = list(sim.observers)
     Measurements(sim, defaults.slices, defaults.series_every, defaults.profile_every, 0)
-    measured = list(sim.observers)
+    return _interleaved_rates(sim, bare, list(sim.observers), steps, repeats)
+
+
+def _interleaved_rates(sim, bare: list, extra: list, steps: int, repeats: int):
+    """Median steps/s with the observers ``extra`` and with ``bare``, runs alternated so both
+    see the same machine state; leaves ``bare`` attached."""
     rates = {"with": [], "without": []}
     for _ in range(repeats):
-        for label, obs in (("without", bare), ("with", measured)):
+        for label, obs in (("without", bare), ("with", extra)):
             sim.observers = obs
             t0 = time.perf_counter()
             sim.run(steps)
@@ -132,19 +137,10 @@ def render_costs(sim, steps: int, repeats: int, out_dir: str) -> dict:
     bare = list(sim.observers)
     live = LiveViewer(sim, out_dir, every)
     live(sim)  # compile the renderer outside the timing
-    with_live = list(sim.observers)
-    rates = {"with": [], "without": []}
-    chunk = max(steps, every)
-    for _ in range(repeats):
-        for label, obs in (("without", bare), ("with", with_live)):
-            sim.observers = obs
-            t0 = time.perf_counter()
-            sim.run(chunk)
-            rates[label].append(chunk / (time.perf_counter() - t0))
+    out["with"], out["without"] = _interleaved_rates(sim, bare, list(sim.observers),
+                                                     max(steps, every), repeats)
     live.close()
-    sim.observers = bare
     out["every"] = every
-    out["with"], out["without"] = statistics.median(rates["with"]), statistics.median(rates["without"])
     return out
 
 

@@ -155,16 +155,22 @@ def contact_list(x_all: np.ndarray, v_all: np.ndarray, n_flow: int, box, periodi
     return d, fmag[:, None] * n, x_all[i, 1], x_all[i, 1] - d[:, 1]
 
 
+def local_mean_velocity(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20):
+    """(n, 3) mean velocity of the slice holding each sphere's centre (slices across 0..h;
+    centres outside go to the end slices)."""
+    k = np.clip(np.floor(x[:, 1] / h * nslices).astype(int), 0, nslices - 1)
+    count = np.maximum(np.bincount(k, minlength=nslices), 1)
+    mean_v = np.stack([np.bincount(k, v[:, c], nslices) for c in range(3)], axis=1) / count[:, None]
+    return mean_v[k]
+
+
 def mean_temperature(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20) -> float:
     """Space-averaged granular temperature (V^2): the mean over flowing spheres of
     |v_i - u(y_i)|^2 / 3, u the mean velocity of the slice holding the centre (PHYSICS.md's
     reading of the paper's garbled formula).  For a box pass h = its height."""
     if len(x) == 0:
         return 0.0
-    k = np.clip(np.floor(x[:, 1] / h * nslices).astype(int), 0, nslices - 1)
-    count = np.maximum(np.bincount(k, minlength=nslices), 1)
-    mean_v = np.stack([np.bincount(k, v[:, c], nslices) for c in range(3)], axis=1) / count[:, None]
-    fluct = v - mean_v[k]
+    fluct = v - local_mean_velocity(x, v, h, nslices)
     return float(np.einsum("ij,ij->", fluct, fluct) / (3.0 * len(x)))
 
 

@@ -75,10 +75,6 @@ class NeighborList:
         self.need_row = ti.field(ti.i32, ())  # longest row the last build needed
         self.builds = ti.field(ti.i32, ())
 
-    @property
-    def overflowed(self) -> bool:
-        return self.need_row[None] > self.row_capacity
-
     # ------------------------------------------------------------------ binning
     @ti.func
     def cell_coords(self, x):

@@ -54,7 +54,8 @@ class Measurements:
 
     # ------------------------------------------------------------------ sampling
     def __call__(self, sim) -> None:
-        x, v = sim.flowing()
+        x_all, v_all = sim.engine.positions(), sim.engine.velocities()
+        x, v = x_all[: self.n_flow], v_all[: self.n_flow]
         step = sim.step
         total, nsteps = sim.engine.take_wall_forces()
         f = total / max(nsteps, 1) / self.area  # mean force per area on each wall
@@ -68,7 +69,7 @@ class Measurements:
         for k in SERIES:
             self.series[k].append(row[k])
         if step % self.profile_every == 0 and step >= self.average_from:
-            self._sample_profile(sim, x, v)
+            self._sample_profile(sim, x_all, v_all)
 
     def _track_trapping(self, status: np.ndarray, step: int) -> None:
         was = self.trap_since >= 0
@@ -81,9 +82,9 @@ class Measurements:
         self.trap_since[entered] = step
         self.trap_wall[entered] = status[entered]
 
-    def _sample_profile(self, sim, x, v) -> None:
+    def _sample_profile(self, sim, x_all, v_all) -> None:
         eng = sim.engine
-        x_all, v_all = eng.positions(), eng.velocities()
+        x, v = x_all[: self.n_flow], v_all[: self.n_flow]
         contacts = M.contact_list(x_all, v_all, self.n_flow, sim.scene.box, False, self.kn,
                                   self.gamma_pp, self.gamma_wall, pairs=eng.listed_pairs())
         sf = M.slice_fields(x, v, self.h, self.lx, self.lz, self.nslices, contacts)
