@@ -64,8 +64,10 @@ def cmd_run(argv: list[str]) -> int:
     m = summary.get("measurements", {})
     if p.run.until_steady and m.get("steady_step") is None:
         print(f"taichi-shear: warning: not steady within run.steps = {p.run.steps} by the "
-              f"{p.run.steady_tol:.0%} criterion over {p.run.steady_window:g} d/V: nothing was "
-              f"averaged (raise run.steps, or --resume with more steps)", file=sys.stderr)
+              f"{p.run.steady_tol:.0%} criterion and {p.run.steady_drift:.0%} drift bound over "
+              f"{p.run.steady_window:g} d/V: the last {p.run.average_steps} steps were averaged "
+              f"anyway (steady_step is null in summary.json; raise run.steps and --resume)",
+              file=sys.stderr)
     t = summary["timings"]
     print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({t['steps_per_s']:,.0f} steps/s, "
           f"JIT {t['jit_s']:.2f} s); outputs in {p.run.out}")

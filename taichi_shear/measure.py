@@ -199,16 +199,25 @@ def blocking_error(series: np.ndarray) -> tuple[float, list[float]]:
     return (max(errs) if errs else float("nan")), errs
 
 
-def steady_index(series: np.ndarray, window: int, tol: float = 0.1) -> int | None:
+def steady_index(series: np.ndarray, window: int, tol: float = 0.1,
+                 drift: float | None = None, first: int = 0) -> int | None:
     """First sample index k (the end of a window) such that every value in the last ``window``
     samples lies within ``tol`` (relative) of their mean: the paper's criterion that fluctuations
-    of the space-averaged temperature about its time average stay below 10 %.  None if never."""
+    of the space-averaged temperature about its time average stay below 10 %.  With ``drift``,
+    the means of the window's two halves must also differ by at most ``drift`` (relative), which
+    rejects a slow monotone relaxation that the 10 % band alone lets through.  Windows ending
+    before sample ``first`` are not examined (a caller that already checked them).  None if
+    never."""
     s = np.asarray(series, dtype=float)
-    for k in range(window, len(s) + 1):
+    half = window // 2
+    for k in range(max(window, first + 1), len(s) + 1):
         w = s[k - window:k]
         m = w.mean()
-        if m > 0 and np.all(np.abs(w - m) <= tol * m):
-            return k - 1
+        if not (m > 0 and np.all(np.abs(w - m) <= tol * m)):
+            continue
+        if drift is not None and abs(w[half:].mean() - w[:half].mean()) > drift * m:
+            continue
+        return k - 1
     return None
 
 

@@ -100,12 +100,15 @@ class Measurements:
     def series_arrays(self) -> dict:
         return {k: np.asarray(v) for k, v in self.series.items()}
 
-    def steady_step(self, window_steps: int, tol: float = 0.1) -> int | None:
-        """First step at which the temperature series meets the 10 % criterion over a window
-        of ``window_steps`` steps (M.steady_index), or None."""
+    def steady_step(self, window_steps: int, tol: float = 0.1, drift: float | None = None,
+                    after_step: int = -1) -> int | None:
+        """First step at which the temperature series meets the 10 % criterion (and the drift
+        bound, if given) over a window of ``window_steps`` steps (M.steady_index), or None.
+        Windows ending at or before ``after_step`` are skipped (already checked)."""
         s = self.series_arrays()
         w = max(2, window_steps // self.series_every)
-        k = M.steady_index(s["T"], w, tol) if len(s["T"]) >= w else None
+        first = int(np.searchsorted(s["step"], after_step, side="right"))
+        k = M.steady_index(s["T"], w, tol, drift, first) if len(s["T"]) >= w else None
         return None if k is None else int(s["step"][k])
 
     def results(self) -> dict:

@@ -239,8 +239,12 @@ class RunParams:
                                     "flow still drifts after 400 d/V)")
     steady_tol: float = spec(0.1, float, lo=0.0, hi=1.0, lo_open=True,
                              doc="allowed relative fluctuation of T about its window mean")
+    steady_drift: float = spec(0.03, float, lo=0.0, hi=1.0, lo_open=True,
+                               doc="allowed relative change of mean T between the two halves "
+                                   "of the steady window")
     average_steps: int = spec(100_000, int, lo=1, hi=10**12,
-                              doc="with until_steady: steps averaged once steady")
+                              doc="with until_steady: steps averaged once steady (or, if never "
+                                  "steady, the last steps before run.steps, flagged)")
     trap_depth: float = spec(0.0, float, lo=-0.5, hi=0.5, unit="d",
                              doc="centre below y = trap_depth (above H - trap_depth): trapped")
     blocks: int = spec(10, int, lo=2, hi=1000, doc="blocks of the block-averaged error bars")

@@ -1,7 +1,9 @@
 """``taichi-shear run``: one simulation with its measurements, checkpoints and output files.
 
 Schedule: the run goes to ``run.steps`` steps (or, with ``run.until_steady``, until the 10 %
-criterion holds and then ``run.average_steps`` more).  Observers: the measurements every
+criterion and the drift bound hold and then ``run.average_steps`` more; a run never steady by
+``run.steps - run.average_steps`` averages its last ``run.average_steps`` steps, and its summary's
+``steady_step`` is null).  Observers: the measurements every
 ``run.series_every`` steps, a checkpoint every ``run.checkpoint_every`` steps, an extended-XYZ
 snapshot every ``run.snapshot_every`` steps.  SIGINT and SIGTERM stop the run at the end of the
 current launch with a checkpoint; ``taichi-shear run --resume DIR`` continues it, bit for bit as
@@ -112,22 +114,31 @@ class Job:
             sim.run(max(0, r.steps - sim.step))
             return
         if self.phase == "transient":
-            window = int(round(r.steady_window / sim.dt))
-            chunk = r.series_every * max(1, (r.profile_every // r.series_every))
-            while sim.step < r.steps:
-                sim.run(min(chunk, r.steps - sim.step))
-                steady = self.meas.steady_step(window, r.steady_tol) if self.meas else None
-                if steady is not None:
-                    break
-            steady = self.meas.steady_step(window, r.steady_tol) if self.meas else None
-            if steady is None:
-                return  # not steady within run.steps: nothing is averaged (reported)
-            self.phase = "averaging"
-            first = sim.step + (-sim.step) % r.profile_every
-            self.meas.average_from = first
-            self.average_end = first + r.average_steps
+            self._run_transient()
         end = getattr(self, "average_end", None) or (self.meas.average_from + r.average_steps)
         sim.run(max(0, end - sim.step))
+
+    def _steady_step(self, after_step: int = -1) -> int | None:
+        r = self.p.run
+        window = int(round(r.steady_window / self.sim.dt))
+        return self.meas.steady_step(window, r.steady_tol, r.steady_drift, after_step)
+
+    def _run_transient(self) -> None:
+        """Run until the steady criterion holds, at most to run.steps - run.average_steps; then
+        schedule the average (of the last run.average_steps steps if never steady)."""
+        r, sim = self.p.run, self.sim
+        chunk = r.series_every * max(1, (r.profile_every // r.series_every))
+        cap = max(0, r.steps - r.average_steps)
+        checked = -1
+        steady = None
+        while sim.step < cap and steady is None:
+            sim.run(min(chunk, cap - sim.step))
+            steady = self._steady_step(checked)
+            checked = sim.step
+        self.phase = "averaging"
+        first = sim.step + (-sim.step) % r.profile_every
+        self.meas.average_from = first
+        self.average_end = first + r.average_steps
 
     def write_outputs(self) -> dict:
         sim, sc, out = self.sim, self.sim.scene, self.out
@@ -142,8 +153,7 @@ class Job:
             res = self.meas.results()
             scalars = {k: v for k, v in res.items() if k not in ("series", "profile")}
             if self.p.run.until_steady:
-                scalars["steady_step"] = self.meas.steady_step(
-                    int(round(self.p.run.steady_window / sim.dt)), self.p.run.steady_tol)
+                scalars["steady_step"] = self._steady_step()
             scalars["average_from_step"] = int(min(self.meas.average_from, sim.step))
             meta["measurements"] = scalars
             io.write_profile(os.path.join(out, "timeseries"), res["series"], meta)

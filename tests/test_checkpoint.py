@@ -113,3 +113,15 @@ def test_until_steady_mode(tmp_path):
     assert m["average_from_step"] >= m["steady_step"]
     assert summary["step"] == m["average_from_step"] + 4000
     assert os.path.exists(tmp_path / "u" / "profile.csv")
+
+
+def test_until_steady_never_steady_averages_the_last_steps(tmp_path):
+    """A window longer than the run can never hold: the run stops at run.steps, averages its
+    last run.average_steps steps and reports steady_step = None."""
+    p = params(tmp_path / "n", 12000, until_steady=True, steady_window=1e6,
+               average_steps=4000, checkpoint_every=0)
+    summary = Job(p).run()
+    m = summary["measurements"]
+    assert m["steady_step"] is None
+    assert summary["step"] == 12000
+    assert m["average_from_step"] == 8000 and m["samples"] >= 2

@@ -94,6 +94,13 @@ def test_steady_state_detector():
     assert M.steady_index(haff, window=50) is None
     noisy = 1.0 + rng.normal(0, 0.2, t.size)
     assert M.steady_index(noisy, window=50) is None
+    # a slow relaxation (8 % over a window) passes the 10 % band but not a 3 % drift bound
+    slow = 1.0 - 0.08 * t / 50.0 * (t < 300) - 0.08 * 6 * (t >= 300) + rng.normal(0, 0.005, t.size)
+    assert M.steady_index(slow, window=50) is not None and M.steady_index(slow, window=50) < 300
+    k = M.steady_index(slow, window=50, drift=0.03)
+    assert k is not None and k >= 300 + 25  # the drift has stopped for at least half a window
+    # windows before ``first`` are skipped: the same answer when resumed from a later sample
+    assert M.steady_index(slow, window=50, drift=0.03, first=310) == k
 
 
 def test_block_average_counts_correlated_samples_once():
