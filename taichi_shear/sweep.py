@@ -32,19 +32,20 @@ import tomllib
 
 from .params import SECTIONS, ParameterError, Params
 
-INDEX_FIELDS = ("name", "state", "step", "e", "psi", "n", "nu_mean_profile", "T", "p_bottom",
-                "s_bottom", "slip_bottom", "trapped_bottom", "wall_s", "path")
+INDEX_FIELDS = ("name", "state", "step", "steady_step", "e", "psi", "n", "nu_mean_profile", "T",
+                "p_bottom", "s_bottom", "slip_bottom", "trapped_bottom", "wall_s", "path")
 
 
-def load_sweep(path: str) -> tuple[str, list[tuple[str, Params]]]:
-    """(results folder, [(case name, validated Params with run.out set)])."""
+def load_sweep(path: str, results: str | None = None) -> tuple[str, list[tuple[str, Params]]]:
+    """(results folder, [(case name, validated Params with run.out set)]); ``results``
+    replaces the file's results folder."""
     with open(path, "rb") as fh:
         data = tomllib.load(fh)
     unknown = set(data) - {"results", "base", "case"}
     if unknown:
         raise ParameterError(f"{path}: unknown keys {sorted(unknown)}; allowed: results, base, "
                              f"case")
-    results = data.get("results", "results/sweep")
+    results = results or data.get("results", "results/sweep")
     base = data.get("base", {})
     cases = []
     names = set()
@@ -74,7 +75,9 @@ def case_state(p: Params) -> str:
     if os.path.exists(summary):
         with open(summary) as fh:
             s = json.load(fh)
-        if s.get("step", -1) >= p.run.steps and s.get("params") == p.to_dict():
+        # summary.json is written only when a run ends; a run until steady ends before run.steps
+        finished = p.run.until_steady or s.get("step", -1) >= p.run.steps
+        if finished and s.get("params") == p.to_dict():
             return "done"
     if os.path.exists(os.path.join(out, "checkpoint.npz")):
         return "resumable"
@@ -108,8 +111,8 @@ def write_index(results: str, cases: list[tuple[str, Params]], states: dict) -> 
                 s = json.load(fh)
             row["step"] = s.get("step")
             m = s.get("measurements", {})
-            for k in ("nu_mean_profile", "T", "p_bottom", "s_bottom", "slip_bottom",
-                      "trapped_bottom"):
+            for k in ("steady_step", "nu_mean_profile", "T", "p_bottom", "s_bottom",
+                      "slip_bottom", "trapped_bottom"):
                 row[k] = m.get(k)
             if m.get("p_bottom"):
                 row["wall_s"] = m.get("s_bottom", 0.0) / m["p_bottom"]
@@ -129,9 +132,18 @@ def write_index(results: str, cases: list[tuple[str, Params]], states: dict) -> 
     return rows
 
 
-def run_sweep(path: str, jobs: int | None = None, log=print) -> list[dict]:
-    """Run every unfinished case, ``jobs`` at a time (default: one per core)."""
-    results, cases = load_sweep(path)
+def run_sweep(path: str, jobs: int | None = None, log=print,
+              only: list[str] | None = None, results: str | None = None) -> list[dict]:
+    """Run every unfinished case (of those named in ``only``, if given), ``jobs`` at a time
+    (default: one per core), into ``results`` (default: the file's results folder)."""
+    results, cases = load_sweep(path, results)
+    all_cases = cases
+    if only is not None:
+        known = {n for n, _ in cases}
+        missing = [n for n in only if n not in known]
+        if missing:
+            raise ParameterError(f"{path}: no case named {missing}; cases: {sorted(known)}")
+        cases = [(n, p) for n, p in cases if n in set(only)]
     jobs = jobs or os.cpu_count() or 1
     todo = [(n, p, case_state(p)) for n, p in cases]
     states = {n: s for n, _, s in todo}
@@ -172,7 +184,7 @@ def run_sweep(path: str, jobs: int | None = None, log=print) -> list[dict]:
     finally:
         signal.signal(signal.SIGINT, previous[0])
         signal.signal(signal.SIGTERM, previous[1])
-    rows = write_index(results, cases, states)
+    rows = write_index(results, all_cases, states)
     log(f"index written to {os.path.join(results, 'index.csv')} "
         f"({time.time() - t0:.0f} s)")
     return rows
@@ -183,10 +195,16 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("sweep_file")
     ap.add_argument("--jobs", type=int, default=None, help="runs at a time (default: cores)")
+    ap.add_argument("--only", default=None, metavar="NAME,NAME",
+                    help="run only these cases (comma-separated names)")
+    ap.add_argument("--results", default=None, metavar="DIR",
+                    help="results folder (default: the sweep file's `results`)")
     args = ap.parse_args(argv)
+    only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
     try:
-        rows = run_sweep(args.sweep_file, args.jobs)
+        rows = run_sweep(args.sweep_file, args.jobs, only=only, results=args.results)
     except (ParameterError, OSError) as exc:
         print(f"taichi-shear sweep: error: {exc}", file=sys.stderr)
         return 2
-    return 0 if all(r["state"] == "done" for r in rows) else 1
+    ran = set(only) if only else {r["name"] for r in rows}
+    return 0 if all(r["state"] == "done" for r in rows if r["name"] in ran) else 1

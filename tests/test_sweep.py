@@ -88,3 +88,21 @@ def test_bad_sweep_files(tmp_path):
     with pytest.raises(ParameterError, match="unique"):
         load_sweep(str(f))
     assert os.path.exists(f)
+
+
+def test_only_runs_the_named_cases_and_steady_runs_count_as_done(tmp_path):
+    path = write(tmp_path, 3000)
+    text = open(path).read().replace("sample_from = 0.5",
+                                     "until_steady = true\nsteady_window = 0.5\n"
+                                     "average_steps = 1000")
+    open(path, "w").write(text)
+    r = sweep(path, "--only", "e0.9")
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = {row["name"]: row for row in json.loads((tmp_path / "res" / "index.json").read_text())}
+    assert set(rows) == {"e0.7", "e0.9", "e0.8_pi3"}  # the index lists every case
+    assert rows["e0.9"]["state"] == "done" and rows["e0.7"]["state"] == "new"
+    # an until-steady run may end before run.steps; it is still finished, not resumable
+    _, cases = load_sweep(path)
+    assert case_state(dict(cases)["e0.9"]) == "done"
+    bad = sweep(path, "--only", "nope")
+    assert bad.returncode == 2 and "nope" in bad.stderr

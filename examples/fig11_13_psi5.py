@@ -1,0 +1,78 @@
+"""Figs. 11-13 of Vescovi et al. (2014): profiles of nu (Fig. 11), u (Fig. 12) and T (Fig. 13)
+at psi = pi/5 for e = 0.5, 0.7 and 0.92, DEM against EKT with (a) Richman's slip condition,
+Eq. (12), and (b) the corrected slip of Eq. (26).  EKT uses the cell's mean volume fraction.
+
+    python examples/fig11_13_psi5.py            # the paper's cell (runs the sweep cases)
+    python examples/fig11_13_psi5.py --quick    # a small cell, a short run (a pipeline check)
+
+Writes <out>/fig11.png, fig12.png, fig13.png and fig11_13.csv (DEM and both EKT profiles on
+the DEM slices); prints slip and wall temperature, DEM against both EKT variants.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper"))
+import common as C  # noqa: E402
+
+E_VALUES = ("0.50", "0.70", "0.92")
+CASES = [f"psi5_e{e}" for e in E_VALUES]
+BCS = (("richman", "(a) Richman, Eq. (12)"), ("corrected", "(b) Eq. (26)"))
+FIGURES = (("fig11.png", "nu", r"$\nu$", "linear"), ("fig12.png", "u", "u / V", "linear"),
+           ("fig13.png", "T", "T / V$^2$", "log"))
+LINES = ("--", "-", "-.")
+
+
+def profile_figure(plt, runs, ekts, key, label, scale):
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), sharey=True, sharex=True)
+    for a, (bc, title) in zip(axes, BCS):
+        for k, (name, run) in enumerate(runs.items()):
+            pr = run.profile
+            a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="o", ms=4, c=f"C{k}",
+                       mfc="none", label=f"DEM {run.label()}")
+            r = ekts[name][bc]
+            if r.success:
+                a.plot(getattr(r, key), r.y, LINES[k % 3], c=f"C{k}", label=f"EKT e = {run.e:g}")
+        a.set(title=title, xlabel=label, xscale=scale)
+    axes[0].set(ylabel="y / d", ylim=(0, next(iter(runs.values())).h))
+    axes[0].legend(fontsize=7)
+    return fig
+
+
+def main(argv=None) -> int:
+    args = C.figure_parser(__doc__).parse_args(argv)
+    _, out = C.folders(args)
+    runs = C.cases_for(CASES, args)
+    ekts = {n: {bc: C.solve_ekt(r, bc) for bc, _ in BCS} for n, r in runs.items()}
+    plt = C.pyplot()
+    for fname, key, label, scale in FIGURES:
+        C.save(profile_figure(plt, runs, ekts, key, label, scale), out, fname)
+    cols = {}
+    for name, run in runs.items():
+        y = run.profile["y"]
+        tag = f"e{run.e:g}"
+        cols[f"y_{tag}"] = y
+        for key in ("nu", "u", "T"):
+            cols[f"{key}_dem_{tag}"] = run.profile[key]
+            for bc, _ in BCS:
+                r = ekts[name][bc]
+                cols[f"{key}_{bc}_{tag}"] = np.interp(y, r.y, getattr(r, key)) if r.success \
+                    else np.full(len(y), np.nan)
+    C.write_csv(os.path.join(out, "fig11_13.csv"), cols)
+    print("| e | DEM slip | EKT slip Richman | EKT slip Eq. 26 | DEM T0 | EKT T0 Richman | "
+          "EKT T0 Eq. 26 |")
+    print("|---|---|---|---|---|---|---|")
+    for name, run in runs.items():
+        rr, rc = ekts[name]["richman"], ekts[name]["corrected"]
+        print(f"| {run.e:g} | {run.wall('slip'):.3f} | {rr.u_w:.3f} | {rc.u_w:.3f} | "
+              f"{run.T0:.2e} | {rr.T[0]:.2e} | {rc.T[0]:.2e} |")
+    print(f"figures in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Fig. 19 of Vescovi et al. (2014): the stress ratio s/p (wall values) against e for
+psi = pi/5 and pi/3, DEM and EKT with the paper's modified boundary conditions: Eq. (26) at
+psi = pi/5 (nominal mean nu 0.45) and neutral walls at psi = pi/3 (measured mean nu).
+
+    python examples/fig19_stress_ratio.py            # the paper's cell (runs the sweep cases)
+    python examples/fig19_stress_ratio.py --quick    # a small cell, a short run (a pipeline check)
+
+Writes <out>/fig19.png and fig19.csv; prints where s/p peaks (paper: e = 0.8 at pi/5).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper"))
+import common as C  # noqa: E402
+
+E_VALUES = ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")
+GROUPS = (("psi5", "corrected", False, "o"), ("psi3", "neutral", True, "s"))
+
+
+def main(argv=None) -> int:
+    args = C.figure_parser(__doc__).parse_args(argv)
+    _, out = C.folders(args)
+    runs = C.cases_for([f"{g}_e{e}" for g, *_ in GROUPS for e in E_VALUES], args)
+    plt = C.pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.3))
+    cols = {}
+    for group, bc, measured_nu, mk in GROUPS:
+        sel = [runs[f"{group}_e{e}"] for e in E_VALUES]
+        e = np.array([r.e for r in sel])
+        dem = np.array([r.s_over_p for r in sel])
+        err = np.array([r.s_over_p * np.hypot(r.wall_err("s") / r.wall("s"),
+                                              r.wall_err("p") / r.wall("p")) for r in sel])
+        ekt = np.array([C.solve_ekt(r, bc, r.nu_measured if measured_nu else None).s_over_p
+                        for r in sel])
+        tag = C.psi_tag(sel[0].psi)
+        ax.errorbar(e, dem, yerr=err, fmt=mk, c="k", mfc="k" if group == "psi5" else "none",
+                    label=f"DEM, psi = {tag}")
+        ax.plot(e, ekt, mk + "--", c="C0" if group == "psi5" else "C1", mfc="none",
+                label=f"EKT ({bc}), psi = {tag}")
+        cols.update({f"e_{group}": e, f"s_over_p_dem_{group}": dem, f"err_{group}": err,
+                     f"s_over_p_ekt_{group}": ekt})
+        print(f"psi = {tag}: DEM s/p = {', '.join(f'{x:.3f}' for x in dem)} "
+              f"(peak at e = {e[np.argmax(dem)]:g}); EKT ({bc}) = "
+              f"{', '.join(f'{x:.3f}' for x in ekt)} (peak at e = {e[np.argmax(ekt)]:g})")
+    ax.set(xlabel="e", ylabel="s / p", title="stress ratio at the walls")
+    ax.legend(fontsize=8)
+    C.save(fig, out, "fig19.png")
+    C.write_csv(os.path.join(out, "fig19.csv"), cols)
+    print(f"figures in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
