@@ -200,21 +200,25 @@ def blocking_error(series: np.ndarray) -> tuple[float, list[float]]:
 
 
 def steady_index(series: np.ndarray, window: int, tol: float = 0.1,
-                 drift: float | None = None, first: int = 0) -> int | None:
+                 drift: float | None = None, first: int = 0, fraction: float = 0.0) -> int | None:
     """First sample index k (the end of a window) such that every value in the last ``window``
     samples lies within ``tol`` (relative) of their mean: the paper's criterion that fluctuations
     of the space-averaged temperature about its time average stay below 10 %.  With ``drift``,
     the means of the window's two halves must also differ by at most ``drift`` (relative), which
-    rejects a slow monotone relaxation that the 10 % band alone lets through.  Windows ending
+    rejects a slow monotone relaxation that the 10 % band alone lets through.  With
+    ``fraction`` > 0 the window ending at k is at least ``fraction * (k + 1)`` samples long (0.5:
+    the last half of the series so far), so a power-law decay T ~ t^-a, whose relative change
+    over [t/2, t] never shrinks, is never called steady however slow it is.  Windows ending
     before sample ``first`` are not examined (a caller that already checked them).  None if
     never."""
     s = np.asarray(series, dtype=float)
-    half = window // 2
     for k in range(max(window, first + 1), len(s) + 1):
-        w = s[k - window:k]
+        n = max(window, int(fraction * k))
+        w = s[k - n:k]
         m = w.mean()
         if not (m > 0 and np.all(np.abs(w - m) <= tol * m)):
             continue
+        half = n // 2
         if drift is not None and abs(w[half:].mean() - w[:half].mean()) > drift * m:
             continue
         return k - 1

@@ -101,14 +101,15 @@ class Measurements:
         return {k: np.asarray(v) for k, v in self.series.items()}
 
     def steady_step(self, window_steps: int, tol: float = 0.1, drift: float | None = None,
-                    after_step: int = -1) -> int | None:
+                    after_step: int = -1, fraction: float = 0.0) -> int | None:
         """First step at which the temperature series meets the 10 % criterion (and the drift
         bound, if given) over a window of ``window_steps`` steps (M.steady_index), or None.
-        Windows ending at or before ``after_step`` are skipped (already checked)."""
+        Windows ending at or before ``after_step`` are skipped (already checked); ``fraction``:
+        the window's least share of the series so far (M.steady_index)."""
         s = self.series_arrays()
         w = max(2, window_steps // self.series_every)
         first = int(np.searchsorted(s["step"], after_step, side="right"))
-        k = M.steady_index(s["T"], w, tol, drift, first) if len(s["T"]) >= w else None
+        k = M.steady_index(s["T"], w, tol, drift, first, fraction) if len(s["T"]) >= w else None
         return None if k is None else int(s["step"][k])
 
     def results(self) -> dict:

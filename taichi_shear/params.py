@@ -242,6 +242,9 @@ class RunParams:
     steady_drift: float = spec(0.03, float, lo=0.0, hi=1.0, lo_open=True,
                                doc="allowed relative change of mean T between the two halves "
                                    "of the steady window")
+    steady_fraction: float = spec(0.5, float, lo=0.0, hi=1.0,
+                                  doc="the steady window also spans at least this fraction of "
+                                      "the run so far (0.5: its last half; 0: a fixed window)")
     average_steps: int = spec(100_000, int, lo=1, hi=10**12,
                               doc="with until_steady: steps averaged once steady (or, if never "
                                   "steady, the last steps before run.steps, flagged)")

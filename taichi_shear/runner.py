@@ -121,7 +121,8 @@ class Job:
     def _steady_step(self, after_step: int = -1) -> int | None:
         r = self.p.run
         window = int(round(r.steady_window / self.sim.dt))
-        return self.meas.steady_step(window, r.steady_tol, r.steady_drift, after_step)
+        return self.meas.steady_step(window, r.steady_tol, r.steady_drift, after_step,
+                                     r.steady_fraction)
 
     def _run_transient(self) -> None:
         """Run until the steady criterion holds, at most to run.steps - run.average_steps; then

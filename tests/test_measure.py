@@ -103,6 +103,20 @@ def test_steady_state_detector():
     assert M.steady_index(slow, window=50, drift=0.03, first=310) == k
 
 
+def test_steady_window_spanning_half_the_run_rejects_a_power_law():
+    """T ~ t^-0.3 changes by 19 % over [t/2, t] at every t: a fixed window of 50 samples calls it
+    steady once the decay is slow enough, a window of half the run never does; an exponential
+    relaxation is still found, later (once the transient is out of the last half)."""
+    t = np.arange(1, 4001, dtype=float)
+    power = t ** -0.3
+    assert M.steady_index(power, window=50, drift=0.03) is not None
+    assert M.steady_index(power, window=50, drift=0.03, fraction=0.5) is None
+    relax = 1.0 + 4.0 * np.exp(-t / 30.0)
+    fixed = M.steady_index(relax, window=50, drift=0.03)
+    grown = M.steady_index(relax, window=50, drift=0.03, fraction=0.5)
+    assert fixed is not None and grown is not None and fixed < grown < 400
+
+
 def test_block_average_counts_correlated_samples_once():
     rng = np.random.default_rng(1)
     n, phi = 20000, 0.95
