@@ -33,8 +33,7 @@ def main(argv=None) -> int:
         sel = [runs[f"{group}_e{e}"] for e in E_VALUES]
         e = np.array([r.e for r in sel])
         dem = np.array([r.s_over_p for r in sel])
-        err = np.array([r.s_over_p * np.hypot(r.wall_err("s") / r.wall("s"),
-                                              r.wall_err("p") / r.wall("p")) for r in sel])
+        err = np.array([r.s_over_p_err() for r in sel])
         ekt = np.array([C.solve_ekt(r, bc, r.nu_measured if measured_nu else None).s_over_p
                         for r in sel])
         tag = C.psi_tag(sel[0].psi)

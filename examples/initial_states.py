@@ -65,9 +65,7 @@ def value(run, name: str) -> tuple[float, float]:
         return run.m["T"], run.m["T_err"]
     if name == "slip":
         return run.wall("slip"), 0.0
-    sp = run.s_over_p
-    return sp, sp * math.hypot(run.wall_err("s") / run.wall("s"),
-                               run.wall_err("p") / run.wall("p"))
+    return run.s_over_p, run.s_over_p_err()
 
 
 if __name__ == "__main__":

@@ -136,6 +136,8 @@ def run_sweep(path: str, jobs: int | None = None, log=print,
               only: list[str] | None = None, results: str | None = None) -> list[dict]:
     """Run every unfinished case (of those named in ``only``, if given), ``jobs`` at a time
     (default: one per core), into ``results`` (default: the file's results folder)."""
+    if jobs is not None and jobs < 1:
+        raise ParameterError(f"--jobs = {jobs} is outside the allowed range: at least 1")
     results, cases = load_sweep(path, results)
     all_cases = cases
     if only is not None:

@@ -37,3 +37,109 @@ def test_fig10_quick(tmp_path):
     ratio2 = data["s_over_sqrtT_du"] / data["f2"]
     assert 0.7 < np.median(ratio1) < 1.4
     assert np.all(ratio2 > 1 / 3) and np.all(ratio2 < 3)
+
+
+# ---------------------------------------------------------------- the paper's figure scripts
+# Their --quick mode runs examples/paper/sweep_quick.toml (the sweep's case names in a small
+# cell, 5 d/V): far from steady, so the checks are of the pipeline and of what must hold in any
+# sheared cell, not of the paper's numbers (those are in docs/reproduction.md).
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def quick_results(tmp_path_factory):
+    """One results folder shared by the figure scripts, so each quick case runs once."""
+    return tmp_path_factory.mktemp("paper_quick")
+
+
+def figure(script, results, *extra):
+    out = results / "figures"
+    r = subprocess.run([sys.executable, os.path.join(EXAMPLES, script), "--quick", "--results",
+                        str(results), "--out", str(out), "--jobs", "2", *extra],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out, r.stdout
+
+
+def csv(path):
+    return np.genfromtxt(path, delimiter=",", names=True, deletechars="")
+
+
+def test_fig04_quick_slicings_agree(quick_results):
+    out, text = figure("fig04_profiles.py", quick_results)
+    assert (out / "fig04.png").stat().st_size > 1000 and "core volume fraction" in text
+    d = csv(out / "fig04.csv")
+    nu20 = d["nu20"][~np.isnan(d["nu20"])]
+    nu40 = d["nu40"]
+    assert len(nu40) == 2 * len(nu20)
+    # the two runs share a trajectory (same seed) and sampling steps, and slab volume fractions
+    # are exact, so each coarse slice is the mean of its two fine slices up to rounding
+    np.testing.assert_allclose(nu20, 0.5 * (nu40[0::2] + nu40[1::2]), rtol=1e-6)  # CSV: 8 digits
+    u20 = d["u20"][:len(nu20)]
+    assert 0 < u20[0] < u20[-1] < 1 and np.all(d["T20"][:len(nu20)] > 0)
+
+
+def test_fig11_13_quick(quick_results):
+    out, text = figure("fig11_13_psi5.py", quick_results)
+    for f in ("fig11.png", "fig12.png", "fig13.png"):
+        assert (out / f).stat().st_size > 1000
+    d = csv(out / "fig11_13.csv")
+    for e in ("0.5", "0.7", "0.92"):
+        for bc in ("richman", "corrected"):
+            assert np.all(np.isfinite(d[f"nu_{bc}_e{e}"]))  # every EKT solution converged
+        assert np.all((d[f"u_dem_e{e}"] > 0) & (d[f"u_dem_e{e}"] < 1))
+    assert sum(line.startswith("| 0.") for line in text.splitlines()) == 3  # a row per e
+
+
+def test_fig14_quick(quick_results):
+    out, _ = figure("fig14_slip.py", quick_results)
+    d = csv(out / "fig14.csv")
+    assert len(d) == 6 and np.all((d["slip_dem"] > 0) & (d["slip_dem"] < 0.5))
+    np.testing.assert_allclose(d["eq26"], np.exp(7.3 - 8.6 * d["e"]), rtol=1e-6)
+    # EKT with Eq. (26) has more slip than Richman's condition at e = 0.5 (the correction is
+    # exp(7.3 - 4.3) = 20 there) and less at e = 0.98 (0.32)
+    assert d["slip_ekt_eq26"][0] > d["slip_ekt_richman"][0]
+    assert d["slip_ekt_eq26"][-1] < d["slip_ekt_richman"][-1]
+    assert np.all(np.isfinite(d["ratio_over_h"]) & (d["ratio_over_h"] > 0))
+
+
+def test_fig15_17_quick(quick_results):
+    out, _ = figure("fig15_17_psi3.py", quick_results)
+    d = csv(out / "fig15_17.csv")
+    for e in ("0.5", "0.7", "0.92"):
+        # neutral walls: no slip, so the EKT velocity runs from 0 to 1 across the gap
+        u = d[f"u_neutral_e{e}"]
+        assert np.all(np.diff(u) > 0) and u[0] < 0.1 and u[-1] > 0.9
+
+
+def test_fig18_quick(quick_results):
+    out, text = figure("fig18_walls.py", quick_results)
+    d = csv(out / "fig18.csv")
+    e = d["e"][~np.isnan(d["e"])]
+    assert len(e) == 6
+    # psi = pi/3 walls trap spheres in their gaps even in a short run
+    assert np.all(d["delta_count"][:6] > 0) and np.all(d["trapped_per_wall"][:6] >= 1)
+    assert np.all(np.isfinite(d["nu_disordered"]))
+
+
+def test_fig19_quick(quick_results):
+    out, text = figure("fig19_stress_ratio.py", quick_results)
+    d = csv(out / "fig19.csv")
+    for g in ("psi5", "psi3"):
+        assert np.all((d[f"s_over_p_dem_{g}"] > 0.05) & (d[f"s_over_p_dem_{g}"] < 1.0))
+    # EKT alone (at the quick cell's mean nu and gap) reproduces the paper's shape: s/p peaks
+    # inside the range at psi = pi/5 (Eq. 26) and falls with e at pi/3 (neutral walls)
+    ekt5, ekt3 = d["s_over_p_ekt_psi5"], d["s_over_p_ekt_psi3"]
+    assert 0 < np.argmax(ekt5) < 5
+    assert np.all(np.diff(ekt3) < 0)
+
+
+def test_initial_states_quick(quick_results):
+    out, text = figure("initial_states.py", quick_results)
+    assert (out / "initial_states.png").stat().st_size > 1000
+    assert "from linear" in text and "from rest" in text
+    d = csv(out / "initial_states.csv")
+    # from rest the cell is sheared only through the top wall in 5 d/V: the lower half
+    # barely moves, while the linear start keeps its profile
+    half = len(d) // 2
+    assert np.all(d["u_rest"][:half] < d["u_linear"][:half])

@@ -106,3 +106,5 @@ def test_only_runs_the_named_cases_and_steady_runs_count_as_done(tmp_path):
     assert case_state(dict(cases)["e0.9"]) == "done"
     bad = sweep(path, "--only", "nope")
     assert bad.returncode == 2 and "nope" in bad.stderr
+    bad = sweep(path, "--jobs", "0")
+    assert bad.returncode == 2 and "--jobs" in bad.stderr

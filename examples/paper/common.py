@@ -99,7 +99,16 @@ class Case:
 
     @property
     def s_over_p(self) -> float:
-        return self.wall("s") / self.wall("p")
+        """Wall stress ratio (NaN while no stress has reached the walls)."""
+        p = self.wall("p")
+        return self.wall("s") / p if p > 0 else float("nan")
+
+    def s_over_p_err(self) -> float:
+        """Its error from the block errors of s and p (NaN as s_over_p)."""
+        s, p = self.wall("s"), self.wall("p")
+        if not (p > 0 and s > 0):
+            return float("nan")
+        return s / p * math.hypot(self.wall_err("s") / s, self.wall_err("p") / p)
 
     @property
     def T0(self) -> float:
