@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     plt = C.pyplot()
     fig, axes = plt.subplots(1, 4, figsize=(15, 4.3), sharey=True)
     for a, (key, label) in zip(axes, KEYS):
-        for run, fmt, tag in ((coarse, "o", "20"), (fine, "x", "40")):
+        for run, fmt in ((coarse, "o"), (fine, "x")):
             pr = run.profile
             a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt=fmt, ms=4, mfc="none",
                        label=f"DEM, {len(pr['y'])} slices")

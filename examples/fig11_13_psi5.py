@@ -6,7 +6,8 @@ Eq. (12), and (b) the corrected slip of Eq. (26).  EKT uses the cell's mean volu
     python examples/fig11_13_psi5.py --quick    # a small cell, a short run (a pipeline check)
 
 Writes <out>/fig11.png, fig12.png, fig13.png and fig11_13.csv (DEM and both EKT profiles on
-the DEM slices); prints slip and wall temperature, DEM against both EKT variants.
+the DEM slices); prints slip and wall temperature, DEM against both EKT variants.  At e = 0.5
+and 0.7 the fixed 2450 d/V runs (crosses) are drawn beside those steady by the criterion.
 """
 
 from __future__ import annotations
@@ -21,19 +22,24 @@ import common as C  # noqa: E402
 
 E_VALUES = ("0.50", "0.70", "0.92")
 CASES = [f"psi5_e{e}" for e in E_VALUES]
+LONG = {"psi5_e0.50": "psi5_e0.50_long", "psi5_e0.70": "psi5_e0.70_long"}  # 2450 d/V runs
 BCS = (("richman", "(a) Richman, Eq. (12)"), ("corrected", "(b) Eq. (26)"))
 FIGURES = (("fig11.png", "nu", r"$\nu$", "linear"), ("fig12.png", "u", "u / V", "linear"),
            ("fig13.png", "T", "T / V$^2$", "log"))
 LINES = ("--", "-", "-.")
 
 
-def profile_figure(plt, runs, ekts, key, label, scale):
+def profile_figure(plt, runs, longs, ekts, key, label, scale):
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), sharey=True, sharex=True)
     for a, (bc, title) in zip(axes, BCS):
         for k, (name, run) in enumerate(runs.items()):
             pr = run.profile
             a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="o", ms=4, c=f"C{k}",
                        mfc="none", label=f"DEM {run.label()}")
+            if name in longs:
+                lp = longs[name].profile
+                a.plot(lp[key], lp["y"], "x", c=f"C{k}", ms=5,
+                       label=f"DEM e = {run.e:g}, {longs[name].summary['time']:.0f} d/V")
             r = ekts[name][bc]
             if r.success:
                 a.plot(getattr(r, key), r.y, LINES[k % 3], c=f"C{k}", label=f"EKT e = {run.e:g}")
@@ -46,11 +52,13 @@ def profile_figure(plt, runs, ekts, key, label, scale):
 def main(argv=None) -> int:
     args = C.figure_parser(__doc__).parse_args(argv)
     _, out = C.folders(args)
-    runs = C.cases_for(CASES, args)
+    got = C.cases_for(CASES + list(LONG.values()), args)
+    runs = {n: got[n] for n in CASES}
+    longs = {n: got[m] for n, m in LONG.items()}
     ekts = {n: {bc: C.solve_ekt(r, bc) for bc, _ in BCS} for n, r in runs.items()}
     plt = C.pyplot()
     for fname, key, label, scale in FIGURES:
-        C.save(profile_figure(plt, runs, ekts, key, label, scale), out, fname)
+        C.save(profile_figure(plt, runs, longs, ekts, key, label, scale), out, fname)
     cols = {}
     for name, run in runs.items():
         y = run.profile["y"]
@@ -62,6 +70,9 @@ def main(argv=None) -> int:
                 r = ekts[name][bc]
                 cols[f"{key}_{bc}_{tag}"] = np.interp(y, r.y, getattr(r, key)) if r.success \
                     else np.full(len(y), np.nan)
+        if name in longs:
+            for key in ("nu", "u", "T"):
+                cols[f"{key}_dem_long_{tag}"] = longs[name].profile[key]
     C.write_csv(os.path.join(out, "fig11_13.csv"), cols)
     print("| e | DEM slip | EKT slip Richman | EKT slip Eq. 26 | DEM T0 | EKT T0 Richman | "
           "EKT T0 Eq. 26 |")
@@ -70,6 +81,9 @@ def main(argv=None) -> int:
         rr, rc = ekts[name]["richman"], ekts[name]["corrected"]
         print(f"| {run.e:g} | {run.wall('slip'):.3f} | {rr.u_w:.3f} | {rc.u_w:.3f} | "
               f"{run.T0:.2e} | {rr.T[0]:.2e} | {rc.T[0]:.2e} |")
+    for lr in longs.values():
+        print(f"{lr.name}: slip {lr.wall('slip'):.3f}, T0 {lr.T0:.2e}, core nu "
+              f"{max(lr.profile['nu']):.3f} after {lr.summary['time']:.0f} d/V")
     print(f"figures in {out}")
     return 0
 

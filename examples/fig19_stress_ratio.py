@@ -20,12 +20,13 @@ import common as C  # noqa: E402
 
 E_VALUES = ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")
 GROUPS = (("psi5", "corrected", False, "o"), ("psi3", "neutral", True, "s"))
+LONG = [f"psi5_e{e}_long" for e in ("0.50", "0.60", "0.70")]  # fixed 2450 d/V runs
 
 
 def main(argv=None) -> int:
     args = C.figure_parser(__doc__).parse_args(argv)
     _, out = C.folders(args)
-    runs = C.cases_for([f"{g}_e{e}" for g, *_ in GROUPS for e in E_VALUES], args)
+    runs = C.cases_for([f"{g}_e{e}" for g, *_ in GROUPS for e in E_VALUES] + LONG, args)
     plt = C.pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.3))
     cols = {}
@@ -46,6 +47,13 @@ def main(argv=None) -> int:
         print(f"psi = {tag}: DEM s/p = {', '.join(f'{x:.3f}' for x in dem)} "
               f"(peak at e = {e[np.argmax(dem)]:g}); EKT ({bc}) = "
               f"{', '.join(f'{x:.3f}' for x in ekt)} (peak at e = {e[np.argmax(ekt)]:g})")
+    longs = [runs[n] for n in LONG]
+    ax.errorbar([r.e for r in longs], [r.s_over_p for r in longs],
+                yerr=[r.s_over_p_err() for r in longs], fmt="x", c="k", ms=8,
+                label=f"DEM, psi = pi/5, after {longs[0].summary['time']:.0f} d/V")
+    cols.update({"e_long": [r.e for r in longs], "s_over_p_long": [r.s_over_p for r in longs]})
+    print("long runs (psi = pi/5): " + ", ".join(f"e = {r.e:g}: s/p {r.s_over_p:.3f}"
+                                                  for r in longs))
     ax.set(xlabel="e", ylabel="s / p", title="stress ratio at the walls")
     ax.legend(fontsize=8)
     C.save(fig, out, "fig19.png")

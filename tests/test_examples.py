@@ -143,3 +143,12 @@ def test_initial_states_quick(quick_results):
     # barely moves, while the linear start keeps its profile
     half = len(d) // 2
     assert np.all(d["u_rest"][:half] < d["u_linear"][:half])
+
+
+def test_movies_quick(quick_results):
+    out, text = figure("movies.py", quick_results)
+    import imageio.v3 as iio
+
+    for name in ("trapped_psi3.mp4", "s_shape_psi5.mp4"):
+        frames = iio.imread(out / name)  # (frames, height, width, 3)
+        assert frames.shape[0] == 4 and frames.shape[1] == 360 and frames.std() > 10

@@ -127,6 +127,12 @@ class Case:
         return f"e = {self.e:g}" + ("" if self.steady else " (not steady)")
 
 
+def dem_label(runs) -> str:
+    """Legend text of a group of runs: whether the steady criterion held for all of them."""
+    return "DEM, steady by the criterion" if all(r.steady for r in runs) else \
+        "DEM (not all steady)"
+
+
 def load_case(folder: str) -> Case | None:
     """A finished run in ``folder`` (summary.json, profile.npz, timeseries.npz), or None."""
     paths = [os.path.join(folder, f) for f in ("summary.json", "profile.npz", "timeseries.npz")]
