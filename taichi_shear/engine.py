@@ -27,13 +27,21 @@ Two modes run the same per-sphere functions:
   serialized, over a half neighbour list flattened into (i, j) pairs (each flowing pair once,
   Newton's third law).  On this CPU a parallel loop costs ~100 us to launch, more than a whole
   step of the paper's cell, so one launch per n steps on one thread beats parallel loops.
+  With ``team`` > 1 threads the same kernel runs as one persistent team: each member drifts and
+  kicks its share of the spheres and sums the forces of its share of the pairs into its own
+  buffer; the members meet at spin barriers (two a step, ~0.04 us each here) instead of
+  launching parallel loops.  A barrier that spins for seconds means the members are not running
+  at the same time; the launch then stops with ``ERR_TEAM`` and the driver restarts from the
+  last good state with one thread.
 * ``parallel`` (GPU, or several CPU threads): one step is a few parallel top-level loops over a
   full neighbour list, each sphere summing its own force (no atomics, no races).
 
-The trajectory is bit-identical run to run and between the two modes: rows of the list are sorted
-by index and every sphere receives its force terms in the same order (flat walls, then partners
-by increasing index); the forces do not depend on when the list was built, so neither the skin
-nor a restart from a checkpoint changes them.
+The trajectory is bit-identical run to run and between the two modes (serial with one thread):
+rows of the list are sorted by index and every sphere receives its force terms in the same order
+(flat walls, then partners by increasing index); the forces do not depend on when the list was
+built, so neither the skin nor a restart from a checkpoint changes them.  A team of T threads
+sums each sphere's force as (its member-0 buffer) + (member 1's) + ..., a fixed order for a
+fixed T: bit-identical run to run for the same T, equal to one thread to rounding.
 """
 
 import numpy as np
@@ -50,14 +58,21 @@ ERR_LEFT_CELL = 2
 ERR_FAST = 3
 ERR_OVERLAP = 4
 OVERFLOW = 5
+ERR_TEAM = 6
 STATUS_TEXT = {
     ERR_NAN: "position or velocity is NaN or inf",
     ERR_LEFT_CELL: "sphere left the cell",
     ERR_FAST: "one-step displacement outran half the neighbour-list skin",
     ERR_OVERLAP: "overlap beyond the bound max_overlap",
     OVERFLOW: "neighbour-list capacity overflow",
+    ERR_TEAM: "the threads of a serial team did not run concurrently",
 }
 MODES = ("serial", "parallel")
+# The team kernel's top-level loop gives each member TEAM_SLOT iterations (block_dim), of which
+# only the first works: Taichi's CPU runtime ran two 1-iteration blocks on one thread, two
+# 512-iteration blocks on two.
+TEAM_SLOT = 512
+SPIN_LIMIT = 1 << 27  # barrier spins (~3 s) before a member concludes the team is not concurrent
 
 
 @ti.data_oriented
@@ -66,7 +81,8 @@ class Engine:
 
     scene: a :class:`taichi_shear.scenes.Scene`; kn, gamma_pp, gamma_wall: contact stiffness and
     damping (pair and infinite-mass partner); dt: time step (d/V); skin: Verlet skin (d);
-    max_overlap: the overlap guard (d); dtype: ti.f64 or ti.f32; mode: "serial" or "parallel".
+    max_overlap: the overlap guard (d); dtype: ti.f64 or ti.f32; mode: "serial" or "parallel";
+    team: threads of the serial mode's persistent kernel (1 = one thread).
     """
 
     def __init__(
@@ -81,9 +97,13 @@ class Engine:
         dtype=ti.f64,
         mode: str = "serial",
         row_capacity: int = 48,
+        team: int = 1,
     ):
         if mode not in MODES:
             raise ValueError(f"mode={mode!r} is not one of {MODES}")
+        if team < 1 or (team > 1 and mode != "serial"):
+            raise ValueError(f"team={team}: at least 1, and more only in serial mode")
+        self.team = int(team)
         self.scene = scene
         self.mode = mode
         self.n_flow = scene.n_flow
@@ -115,6 +135,7 @@ class Engine:
         # force of the flowing spheres on each wall (0 bottom, 1 top), summed over the steps
         # since the last take_wall_forces(): the time average gives the wall stresses
         self.wall_force = ti.Vector.field(3, ti.f64, 2)
+        self.wall_good = ti.Vector.field(3, ti.f64, 2)  # wall_force at the last keep_good
         self.wall_steps0 = 0
         self.wall_of = ti.field(ti.i32, max(1, scene.n_wall))
         if scene.n_wall:
@@ -124,6 +145,17 @@ class Engine:
         self.err_index = ti.field(ti.i32, ())
         self.err_value = ti.field(ti.f64, ())
         self.steps = ti.field(ti.i64, ())
+        # the team: per-member force buffers (member 0 uses frc) and wall sums (member 0 uses
+        # wall_force), the spin barrier, and the decisions every member reads after a barrier
+        t = self.team
+        self.frc_extra = ti.Vector.field(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
+        self.wall_extra = ti.Vector.field(3, ti.f64, (max(1, t - 1), 2))
+        self.vmax_member = ti.field(ti.f64, t)
+        self.pair_lo = ti.field(ti.i32, t + 1)
+        self.bar_count = ti.field(ti.i32, ())
+        self.bar_gen = ti.field(ti.i32, ())
+        self.decision = ti.field(ti.i32, ())
+        self.rebuild_now = ti.field(ti.i32, ())
         self.nl = NeighborList(
             self.n_flow,
             self.n_all,
@@ -186,15 +218,48 @@ class Engine:
         return f[0] + f[1]
 
     @ti.func
-    def record_flat_wall_forces(self, y, vy):
+    def wall_add(self, t, w, f):
+        """Add f to wall w's force sum (team member t's own sum when t > 0)."""
+        if ti.static(self.team == 1):
+            self.wall_force[w] += ti.cast(f, ti.f64)
+        else:
+            if t == 0:
+                self.wall_force[w] += ti.cast(f, ti.f64)
+            else:
+                self.wall_extra[t - 1, w] += ti.cast(f, ti.f64)
+
+    @ti.func
+    def force_add(self, t, i, f):
+        """Add f to flowing sphere i's force buffer (team member t's own buffer when t > 0)."""
+        if ti.static(self.team == 1):
+            self.frc[i] += f
+        else:
+            if t == 0:
+                self.frc[i] += f
+            else:
+                self.frc_extra[t - 1, i] += f
+
+    @ti.func
+    def total_force(self, i):
+        """Sphere i's summed force (member 0's buffer, then the others' in order), emptying
+        the other members' buffers for the next step."""
+        f = self.frc[i]
+        if ti.static(self.team > 1):
+            for k in ti.static(range(self.team - 1)):
+                f += self.frc_extra[k, i]
+                self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+        return f
+
+    @ti.func
+    def record_flat_wall_forces(self, y, vy, t):
         """The flat walls' share of this step's force on the walls (minus that on the sphere),
         and the sphere's y-force from them."""
         f = self.flat_wall_forces(y, vy)
         if ti.static(self.flat_walls):
             if f[0] != 0.0:
-                self.wall_force[0][1] -= ti.cast(f[0], ti.f64)
+                self.wall_add(t, 0, ti.Vector([0.0, -f[0], 0.0]))
             if f[1] != 0.0:
-                self.wall_force[1][1] -= ti.cast(f[1], ti.f64)
+                self.wall_add(t, 1, ti.Vector([0.0, -f[1], 0.0]))
         return f[0] + f[1]
 
     @ti.func
@@ -206,19 +271,19 @@ class Engine:
     @ti.func
     def kick_one(self, i):
         """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m."""
-        a = self.frc[i] * self.inv_mass
+        a = self.total_force(i) * self.inv_mass
         self.acc[i] = a
         self.v[i] += self.half_dt * a
 
     @ti.func
-    def drift_flowing(self, i, kick):
+    def drift_flowing(self, i, kick, t):
         """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
         then the first half-kick and drift of the next, the guards, and its force buffer started
         with the flat-wall force at the new position.  One pass over memory for both halves.
-        Returns the squared drift speed (V^2)."""
+        t: the team member doing it.  Returns the squared drift speed (V^2)."""
         v, a = self.v[i], self.acc[i]
         if kick:
-            a = self.frc[i] * self.inv_mass
+            a = self.total_force(i) * self.inv_mass
             v += self.half_dt * a
             self.acc[i] = a
         v += self.half_dt * a
@@ -228,7 +293,7 @@ class Engine:
         v2 = v.norm_sqr()
         self.check_sphere(i, x, v2)
         vy_pred = v[1] + self.half_dt * a[1]
-        fy = self.record_flat_wall_forces(x[1], vy_pred)
+        fy = self.record_flat_wall_forces(x[1], vy_pred, t)
         self.frc[i] = ti.Vector([0.0, fy, 0.0], dt=self.dtype)
         return v2
 
@@ -240,10 +305,11 @@ class Engine:
         return v.norm_sqr()
 
     @ti.func
-    def pair_force(self, i, j, xi, react: ti.template()):
+    def pair_force(self, i, j, xi, react: ti.template(), t):
         """Contact force on flowing sphere i (position xi) from sphere j; zero when they do not
-        touch.  With ``react`` (half list) f is also added to ``frc[i]`` and -f to ``frc[j]``
-        of a flowing j.  Velocities are read only for a contact (most listed pairs do not touch)."""
+        touch.  With ``react`` (half list) f is also added to sphere i's buffer and -f to a
+        flowing j's (team member t's buffers).  Velocities are read only for a contact (most
+        listed pairs do not touch)."""
         f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
         d = displacement(xi, self.x[j], self.box, self.periodic_y)
         r2 = d.norm_sqr()
@@ -257,11 +323,11 @@ class Engine:
             vn = (self.predicted_velocity(i) - self.predicted_velocity(j)).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
             if j >= self.n_flow:  # a wall sphere: its wall takes -f (time-summed for stresses)
-                self.wall_force[self.wall_of[j - self.n_flow]] -= ti.cast(f, ti.f64)
+                self.wall_add(t, self.wall_of[j - self.n_flow], -f)
             if ti.static(react):
-                self.frc[i] += f
+                self.force_add(t, i, f)
                 if j < self.n_flow:
-                    self.frc[j] -= f
+                    self.force_add(t, j, -f)
         return f
 
     @ti.func
@@ -270,7 +336,7 @@ class Engine:
         xi = self.x[i]
         f = self.frc[i]
         for m in range(self.nl.count[i]):
-            f += self.pair_force(i, self.nl.nbr[i, m], xi, False)
+            f += self.pair_force(i, self.nl.nbr[i, m], xi, False, 0)
         self.frc[i] = f
 
     # ------------------------------------------------------------------ list builds
@@ -294,44 +360,114 @@ class Engine:
             self.status[None] = OVERFLOW
         elif ti.static(self.mode == "serial"):
             self.nl.flatten_rows()
+            self.split_pairs()
 
     @ti.func
-    def rebuild_if_needed_serial(self, vmax2):
-        self.travel[None] += self.dt * ti.sqrt(ti.cast(vmax2, ti.f64))
-        if self.travel[None] > self.half_skin:
-            self.rebuild_body()
+    def split_pairs(self):
+        """Share the flattened pairs among the team members in equal contiguous runs."""
+        n = self.nl.n_pairs[None]
+        for k in range(self.team + 1):
+            self.pair_lo[k] = ti.cast(ti.cast(n, ti.i64) * k // self.team, ti.i32)
 
     @ti.func
     def forces_serial(self):
         """Half list, pair by pair in (i, j) order: the same summation order as the rows."""
         for p in range(self.nl.n_pairs[None]):
             i = self.nl.pair_i[p]
-            self.pair_force(i, self.nl.pair_j[p], self.x[i], True)
+            self.pair_force(i, self.nl.pair_j[p], self.x[i], True, 0)
+
+    @ti.func
+    def forces_member(self, t):
+        """Team member t's run of the pairs, into its own buffers."""
+        for p in range(self.pair_lo[t], self.pair_lo[t + 1]):
+            i = self.nl.pair_i[p]
+            self.pair_force(i, self.nl.pair_j[p], self.x[i], True, t)
+
+    @ti.func
+    def share(self, t, n):
+        """[lo, hi) of n items for team member t."""
+        return n * t // self.team, n * (t + 1) // self.team
+
+    # ------------------------------------------------------------------ the team's barrier
+    @ti.func
+    def at_barrier(self, kind: ti.template()):
+        """What the last member to reach a barrier does before releasing the others: after
+        the drift (kind 1) the list-rebuild decision from the members' largest speeds; after
+        the forces (kind 3) the step count; always the decision every member reads next."""
+        if ti.static(kind == 1):
+            vmax2 = 0.0
+            for k in ti.static(range(self.team)):
+                vmax2 = ti.max(vmax2, self.vmax_member[k])
+            self.travel[None] += self.dt * ti.sqrt(vmax2)
+            self.rebuild_now[None] = 1 if self.travel[None] > self.half_skin else 0
+        if ti.static(kind == 3):
+            self.steps[None] += 1
+        self.decision[None] = self.status[None]
+
+    @ti.func
+    def barrier(self, gen, kind: ti.template()):
+        """Wait until every member has arrived (generation ``gen``); returns the next one.  The
+        reads and writes of the spin are atomics, so the compiler cannot hoist them and they
+        order the members' plain writes before the release (x86 atomics are full fences)."""
+        if ti.static(self.team == 1):
+            self.at_barrier(kind)
+        else:
+            if ti.atomic_add(self.bar_count[None], 1) == self.team - 1:
+                self.bar_count[None] = 0
+                self.at_barrier(kind)
+                ti.atomic_add(self.bar_gen[None], 1)
+            else:
+                spins = 0
+                while ti.atomic_add(self.bar_gen[None], 0) == gen:
+                    spins += 1
+                    if spins > SPIN_LIMIT:  # the others are not running: give up, release
+                        self.status[None] = ERR_TEAM
+                        self.decision[None] = ERR_TEAM
+                        ti.atomic_add(self.bar_gen[None], 1)
+        return gen + 1
+
+    @ti.func
+    def member_steps(self, t, nsteps):
+        """Team member t's share of nsteps whole steps (all of them with one member)."""
+        lo, hi = self.share(t, self.n_flow)
+        wlo, whi = self.share(t, self.n_all - self.n_flow)
+        gen = ti.atomic_add(self.bar_gen[None], 0)
+        for s in range(nsteps):
+            if self.decision[None] == OK:
+                vmax2 = ti.cast(0.0, self.dtype)
+                for i in range(lo, hi):
+                    vmax2 = ti.max(vmax2, self.drift_flowing(i, s > 0, t))
+                for i in range(self.n_flow + wlo, self.n_flow + whi):
+                    vmax2 = ti.max(vmax2, self.drift_wall(i))
+                self.vmax_member[t] = ti.cast(vmax2, ti.f64)
+                gen = self.barrier(gen, 1)
+                if self.decision[None] == OK and self.rebuild_now[None] != 0:
+                    if t == 0:
+                        self.rebuild_body()
+                    gen = self.barrier(gen, 2)
+                if self.decision[None] == OK:
+                    self.forces_member(t)
+                    gen = self.barrier(gen, 3)
+                    if self.decision[None] == OK and s == nsteps - 1:
+                        for i in range(lo, hi):
+                            self.kick_one(i)
+        if ti.static(self.team > 1):
+            if t == 0:  # every member's wall sums were written before its last barrier
+                for k in ti.static(range(self.team - 1)):
+                    for w in range(2):
+                        self.wall_force[w] += self.wall_extra[k, w]
+                        self.wall_extra[k, w] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
 
     # ------------------------------------------------------------------ serial kernels (CPU)
     @ti.kernel
-    def _advance_serial(self, nsteps: ti.i32) -> ti.i32:
-        """nsteps whole steps; the kick of each step is fused with the next step's drift and the
-        last kick closes the launch, so between launches the state is at a step boundary."""
-        done = 0
-        ti.loop_config(serialize=True)
-        for s in range(nsteps):
-            if self.status[None] == OK:
-                vmax2 = ti.cast(0.0, self.dtype)
-                for i in range(self.n_flow):
-                    vmax2 = ti.max(vmax2, self.drift_flowing(i, s > 0))
-                for i in range(self.n_flow, self.n_all):
-                    vmax2 = ti.max(vmax2, self.drift_wall(i))
-                if self.status[None] == OK:
-                    self.rebuild_if_needed_serial(vmax2)
-                if self.status[None] == OK:
-                    self.forces_serial()
-                    self.steps[None] += 1
-                    done += 1
-                    if s == nsteps - 1:
-                        for i in range(self.n_flow):
-                            self.kick_one(i)
-        return done
+    def _advance_serial(self, nsteps: ti.i32):
+        """nsteps whole steps, by one thread or a team; the kick of each step is fused with the
+        next step's drift and the last kick closes the launch, so between launches the state is
+        at a step boundary."""
+        ti.loop_config(serialize=self.team == 1, block_dim=TEAM_SLOT)
+        for slot in range(self.team * TEAM_SLOT):
+            if slot % TEAM_SLOT == 0:
+                self.member_steps(slot // TEAM_SLOT, nsteps)
 
     @ti.kernel
     def _prime_serial(self):
@@ -365,7 +501,7 @@ class Engine:
         for i in range(self.n_all):
             v2 = 0.0
             if i < self.n_flow:
-                v2 = ti.cast(self.drift_flowing(i, kick != 0), ti.f64)
+                v2 = ti.cast(self.drift_flowing(i, kick != 0, 0), ti.f64)
             else:
                 v2 = ti.cast(self.drift_wall(i), ti.f64)
             ti.atomic_max(vmax2, v2)
@@ -448,7 +584,10 @@ class Engine:
                 self._advance_serial(0)  # compiles the kernel
             return 0
         if self.mode == "serial":
-            return int(self._advance_serial(nsteps))
+            before = int(self.steps[None])
+            self.decision[None] = self.status[None]
+            self._advance_serial(nsteps)
+            return int(self.steps[None]) - before
         return self._advance_parallel(nsteps)
 
     def finish_interrupted_step(self) -> None:
@@ -474,6 +613,8 @@ class Engine:
             if i < self.n_flow:
                 self.acc_good[i] = self.acc[i]
         self.steps_good[None] = self.steps[None]
+        for w in ti.static(range(2)):
+            self.wall_good[w] = self.wall_force[w]
 
     def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(i, j) of the neighbour list, each flowing pair once (j > i) plus the wall partners."""
@@ -504,7 +645,8 @@ class Engine:
         return {"x": self.x_good.to_numpy()[: self.n_all].astype(np.float64),
                 "v": self.v_good.to_numpy()[: self.n_all].astype(np.float64),
                 "acc": self.acc_good.to_numpy()[: self.n_flow].astype(np.float64),
-                "step": int(self.steps_good[None])}
+                "step": int(self.steps_good[None]),
+                "wall_force": self.wall_good.to_numpy().astype(np.float64)}
 
     # ------------------------------------------------------------------ state in and out
     def load(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None" = None) -> None:

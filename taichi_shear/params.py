@@ -217,7 +217,8 @@ class RunParams:
                        doc="neighbour-list skin")
     precision: str = spec("f64", str, choices=("f64", "f32"), doc="floating-point precision")
     arch: str = spec("cpu", str, choices=("cpu", "gpu", "cuda", "vulkan"), doc="Taichi backend")
-    threads: int = spec(1, int, lo=1, hi=1024, doc="CPU threads (parallel mode)")
+    threads: int = spec(1, int, lo=1, hi=1024,
+                        doc="CPU threads: a team in the serial mode's kernel, or parallel loops")
     mode: str = spec("auto", str, choices=("auto", "serial", "parallel"),
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
@@ -283,7 +284,7 @@ class Params:
     def resolved_mode(self) -> str:
         if self.run.mode != "auto":
             return self.run.mode
-        return "serial" if (self.run.arch == "cpu" and self.run.threads == 1) else "parallel"
+        return "serial" if self.run.arch == "cpu" else "parallel"
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> Params:

@@ -98,6 +98,7 @@ class Simulation:
         self.overflows = 0
         self.stop_requested: str | None = None  # set by a signal handler; checked between launches
         self.row_capacity = 48
+        self.team = r.threads if self.mode == "serial" else 1
         self.engine = self._new_engine(self.row_capacity)
         self.engine.load(self.scene.x, self.scene.v)
         t0 = time.perf_counter()
@@ -113,7 +114,7 @@ class Simulation:
         g_pp, g_w = self.params.contact.damping()
         return E.Engine(self.scene, self.params.contact.kn, g_pp, g_w, self.dt, self.params.run.skin,
                         self.params.run.max_overlap, backend.dtype(self.params.run.precision),
-                        self.mode, row_cap)
+                        self.mode, row_cap, self.team)
 
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""
@@ -132,6 +133,27 @@ class Simulation:
         new.wall_steps0 = old.wall_steps0
         self.engine = new
         new.finish_interrupted_step()
+
+    def _one_thread(self) -> None:
+        """The team's threads did not run concurrently: go on with one thread from the state
+        and wall sums at the start of the failed launch."""
+        import warnings
+
+        old = self.engine
+        good = old.good_state()
+        wall, steps0 = good["wall_force"], old.wall_steps0
+        self.team = 1
+        self.engine = new = self._new_engine(self.row_capacity)
+        new.load(good["x"], good["v"], good["acc"])
+        new.steps[None] = good["step"]
+        new.nl.builds[None] = old.nl.builds[None]
+        new.rebuild()
+        new.wall_force.from_numpy(wall)
+        new.wall_steps0 = steps0
+        new.keep_good()
+        warnings.warn(f"run.threads = {self.params.run.threads}: the threads did not run "
+                      f"concurrently; continuing on one thread from step {good['step']}",
+                      RuntimeWarning, stacklevel=2)
 
     # ------------------------------------------------------------------ state
     def set_state(self, x: np.ndarray, v: np.ndarray) -> None:
@@ -207,6 +229,9 @@ class Simulation:
             if self.engine.status[None] == E.OVERFLOW:
                 self.engine.status[None] = E.OK
                 self._grow()
+            elif self.engine.status[None] == E.ERR_TEAM:
+                self._one_thread()
+                continue
             self._raise_on_guard()
             for every, fn in self.observers:
                 if self.step % every == 0:

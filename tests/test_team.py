@@ -1,0 +1,73 @@
+"""The serial mode's team of threads (run.threads > 1): one persistent kernel whose members
+share the spheres and pairs and meet at spin barriers.  Each case runs in its own process,
+because Taichi's thread count is fixed when it starts."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+SCRIPT = r"""
+import json, sys, warnings
+import numpy as np
+from taichi_shear import backend
+from taichi_shear.params import Params
+from taichi_shear.simulation import Simulation
+
+threads, runtime_threads, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+p = Params.from_dict({
+    "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
+              "seed": 5},
+    "contact": {"e": 0.7},
+    "run": {"threads": threads, "progress": False, "steps": 3000}}).validate()
+_init = backend.init
+backend.init = lambda arch, precision, threads: _init(arch, precision, runtime_threads)
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    sim = Simulation(p)
+    sim.run(3000)
+wf, steps = sim.engine.take_wall_forces()
+np.savez(out, x=sim.engine.positions(), v=sim.engine.velocities(), wf=wf)
+print(json.dumps({"team": sim.team, "steps": sim.step, "builds": int(sim.engine.nl.builds[None]),
+                  "warnings": [str(w.message) for w in caught]}))
+"""
+
+
+def run(tmp_path, name, threads, runtime_threads):
+    out = str(tmp_path / f"{name}.npz")
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(threads), str(runtime_threads), out],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout.strip().splitlines()[-1])
+    with np.load(out) as z:
+        return info, {k: z[k] for k in z.files}
+
+
+def test_team_of_two_matches_one_thread_and_is_deterministic(tmp_path):
+    one_info, one = run(tmp_path, "one", 1, 1)
+    a_info, a = run(tmp_path, "a", 2, 2)
+    _, b = run(tmp_path, "b", 2, 2)
+    assert a_info["team"] == 2 and a_info["steps"] == one_info["steps"] == 3000
+    assert a_info["builds"] == one_info["builds"] > 1  # the team rebuilt the list as often
+    # the same thread count: bit-identical
+    for k in ("x", "v", "wf"):
+        assert np.array_equal(a[k], b[k]), k
+    # against one thread only the order of the force sums differs (member 0's buffer, then
+    # member 1's): rounding, 1e-16 per sum, has not grown past 1e-10 in 3000 steps
+    np.testing.assert_allclose(a["x"], one["x"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
+
+
+def test_team_that_cannot_run_concurrently_falls_back_to_one_thread(tmp_path):
+    """A team of two in a one-thread runtime runs its members one after the other: the first
+    spins at its barrier until it gives up, and the run goes on, warned, on one thread from
+    the failed launch's start, ending where a one-thread run ends."""
+    one_info, one = run(tmp_path, "one", 1, 1)
+    info, got = run(tmp_path, "fallback", 2, 1)
+    assert info["team"] == 1 and info["steps"] == 3000
+    assert any("did not run concurrently" in w for w in info["warnings"])
+    for k in ("x", "v", "wf"):
+        assert np.array_equal(got[k], one[k]), k
+
