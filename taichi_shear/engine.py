@@ -152,6 +152,8 @@ class Engine:
         self.wall_extra = ti.Vector.field(3, ti.f64, (max(1, t - 1), 2))
         self.vmax_member = ti.field(ti.f64, t)
         self.pair_lo = ti.field(ti.i32, t + 1)
+        self.member_rows = ti.field(ti.i32, t)  # pairs in each member's rows (a team build)
+        self.row_lo = ti.field(ti.i32, t + 1)  # where each member's rows start in the pairs
         self.bar_count = ti.field(ti.i32, ())
         self.bar_gen = ti.field(ti.i32, ())
         self.decision = ti.field(ti.i32, ())
@@ -344,6 +346,18 @@ class Engine:
     def rebuild_body(self):
         """Bin every sphere and rebuild every row (serial inside a serial kernel; as parallel
         top-level loops when called directly from a kernel)."""
+        self.bin_spheres()
+        for i in range(self.n_flow):
+            self.nl.build_row(i, self.x, self.box)
+        if self.nl.overflowed_ti():
+            self.status[None] = OVERFLOW
+        elif ti.static(self.mode == "serial"):
+            self.nl.flatten_rows()
+            self.split_pairs()
+
+    @ti.func
+    def bin_spheres(self):
+        """Start a list build: reset the travel bound and bin every sphere into its cell."""
         self.nl.reset_needs()
         self.travel[None] = 0.0
         for c in range(self.nl.ncell):
@@ -354,13 +368,6 @@ class Engine:
             self.nl.prefix_sum()
         for i in range(self.n_all):
             self.nl.scatter_one(i)
-        for i in range(self.n_flow):
-            self.nl.build_row(i, self.x, self.box)
-        if self.nl.overflowed_ti():
-            self.status[None] = OVERFLOW
-        elif ti.static(self.mode == "serial"):
-            self.nl.flatten_rows()
-            self.split_pairs()
 
     @ti.func
     def split_pairs(self):
@@ -393,7 +400,9 @@ class Engine:
     def at_barrier(self, kind: ti.template()):
         """What the last member to reach a barrier does before releasing the others: after
         the drift (kind 1) the list-rebuild decision from the members' largest speeds; after
-        the forces (kind 3) the step count; always the decision every member reads next."""
+        the forces (kind 3) the step count; after the rows of a build (4) the overflow check and
+        the flattening offsets; after the flattening (5) the pairs' shares; always the decision
+        every member reads next."""
         if ti.static(kind == 1):
             vmax2 = 0.0
             for k in ti.static(range(self.team)):
@@ -402,6 +411,15 @@ class Engine:
             self.rebuild_now[None] = 1 if self.travel[None] > self.half_skin else 0
         if ti.static(kind == 3):
             self.steps[None] += 1
+        if ti.static(kind == 4):  # rows built: overflow, or each member's offset for flattening
+            if self.nl.overflowed_ti():
+                self.status[None] = OVERFLOW
+            self.row_lo[0] = 0
+            for k in ti.static(range(self.team)):
+                self.row_lo[k + 1] = self.row_lo[k] + self.member_rows[k]
+        if ti.static(kind == 5):  # rows flattened: share the pairs out
+            self.nl.n_pairs[None] = self.row_lo[self.team]
+            self.split_pairs()
         self.decision[None] = self.status[None]
 
     @ti.func
@@ -427,6 +445,24 @@ class Engine:
         return gen + 1
 
     @ti.func
+    def member_rebuild(self, t, lo, hi, gen):
+        """The team's list build: member 0 bins the spheres, each member builds and then
+        flattens its own rows (at the offset of the rows before them), and the pairs are
+        shared out again.  The same list as rebuild_body, in the same order."""
+        if t == 0:
+            self.bin_spheres()
+        gen = self.barrier(gen, 0)
+        n = 0
+        for i in range(lo, hi):
+            self.nl.build_row(i, self.x, self.box)
+            n += self.nl.count[i]
+        self.member_rows[t] = n
+        gen = self.barrier(gen, 4)
+        if self.decision[None] == OK:
+            self.nl.flatten_range(lo, hi, self.row_lo[t])
+        return self.barrier(gen, 5)
+
+    @ti.func
     def member_steps(self, t, nsteps):
         """Team member t's share of nsteps whole steps (all of them with one member)."""
         lo, hi = self.share(t, self.n_flow)
@@ -442,9 +478,7 @@ class Engine:
                 self.vmax_member[t] = ti.cast(vmax2, ti.f64)
                 gen = self.barrier(gen, 1)
                 if self.decision[None] == OK and self.rebuild_now[None] != 0:
-                    if t == 0:
-                        self.rebuild_body()
-                    gen = self.barrier(gen, 2)
+                    gen = self.member_rebuild(t, lo, hi, gen)
                 if self.decision[None] == OK:
                     self.forces_member(t)
                     gen = self.barrier(gen, 3)

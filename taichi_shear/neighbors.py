@@ -172,15 +172,21 @@ class NeighborList:
         ti.atomic_max(self.need_row[None], n)
 
     @ti.func
-    def flatten_rows(self):
-        """Copy the rows, in order, into (pair_i, pair_j) (serial code only)."""
-        p = 0
-        for i in range(self.n_flow):
+    def flatten_range(self, lo, hi, p0):
+        """Copy rows lo..hi-1, in order, into (pair_i, pair_j) from pair p0 (serial code
+        only); returns the pair after the last."""
+        p = p0
+        for i in range(lo, hi):
             for m in range(self.count[i]):
                 self.pair_i[p] = i
                 self.pair_j[p] = self.nbr[i, m]
                 p += 1
-        self.n_pairs[None] = p
+        return p
+
+    @ti.func
+    def flatten_rows(self):
+        """Copy every row, in order, into (pair_i, pair_j) (serial code only)."""
+        self.n_pairs[None] = self.flatten_range(0, self.n_flow, 0)
 
     @ti.func
     def overflowed_ti(self):
