@@ -12,6 +12,7 @@ Writes <out>/fig18.png and fig18.csv.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 
@@ -21,6 +22,18 @@ import common as C  # noqa: E402
 E_VALUES = ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")
 ORDERED, DISORDERED = "psi3_e0.70", "psi3_e0.70_disordered"
 CASES = [DISORDERED] + [f"psi3_e{e}" for e in E_VALUES]
+
+
+def untrapped_mean(run) -> float:
+    """The mean of the 0..H profile if every sphere lay wholly inside it: N (pi/6) / (H Lx Lz)."""
+    lx, _, lz = run.summary["scene"]["box"]
+    return run.summary["scene"]["n_flow"] * math.pi / 6.0 / (run.h * lx * lz)
+
+
+def eq27_delta(run, nu_ref: float) -> float:
+    """Eq. (27): Delta = N / (2 Lx Lz) (1 - nu_DEM / nu_ref), nu_DEM the measured mean."""
+    lx, _, lz = run.summary["scene"]["box"]
+    return run.summary["scene"]["n_flow"] / (2 * lx * lz) * (1 - run.nu_measured / nu_ref)
 
 
 def main(argv=None) -> int:
@@ -37,10 +50,13 @@ def main(argv=None) -> int:
     axes[0].set(xlabel=r"$\nu$", ylabel="y / d", ylim=(0, runs[ORDERED].h),
                 title="(a) e = 0.7")
     e = [r.e for r in sweep]
-    eq27 = [r.m["trapped_thickness_eq27"] for r in sweep]
+    eq27 = [eq27_delta(r, untrapped_mean(r)) for r in sweep]
+    eq27_paper = [eq27_delta(r, 0.44) for r in sweep]
     count = [r.m["trapped_thickness_count"] for r in sweep]
-    axes[1].plot(e, eq27, "o", label="Eq. (27)")
+    axes[1].plot(e, eq27, "o", label=r"Eq. (27), $\nu_0$ = untrapped mean of the slices")
+    axes[1].plot(e, eq27_paper, "^", mfc="none", label=r"Eq. (27), $\nu_0$ = 0.44 (paper)")
     axes[1].plot(e, count, "s", mfc="none", label="direct count")
+    axes[1].axhline(0.0, c="0.6", lw=0.8)
     axes[1].set(xlabel="e", ylabel=r"$\Delta$ (spheres per unit wall area)",
                 title="(b) trapped layer, psi = pi/3")
     for a in axes:
@@ -49,12 +65,15 @@ def main(argv=None) -> int:
     C.write_csv(os.path.join(out, "fig18.csv"), {
         "y": runs[ORDERED].profile["y"], "nu_ordered": runs[ORDERED].profile["nu"],
         "nu_disordered": runs[DISORDERED].profile["nu"], "e": e, "delta_eq27": eq27,
-        "delta_count": count, "trapped_per_wall": [r.wall("trapped") for r in sweep],
+        "delta_eq27_paper": eq27_paper, "delta_count": count,
+        "trapped_per_wall": [r.wall("trapped") for r in sweep],
         "nu_measured": [r.nu_measured for r in sweep]})
-    print("| e | trapped per wall | Delta count | Delta Eq. (27) | measured mean nu |")
-    print("|---|---|---|---|---|")
-    for r, a, b in zip(sweep, count, eq27):
-        print(f"| {r.e:g} | {r.wall('trapped'):.1f} | {a:.3f} | {b:.3f} | {r.nu_measured:.3f} |")
+    print("| e | trapped per wall | Delta count | Delta Eq. (27) | Delta Eq. (27), 0.44 | "
+          "measured mean nu |")
+    print("|---|---|---|---|---|---|")
+    for r, a, b, c in zip(sweep, count, eq27, eq27_paper):
+        print(f"| {r.e:g} | {r.wall('trapped'):.1f} | {a:.3f} | {b:.3f} | {c:.3f} | "
+              f"{r.nu_measured:.4f} |")
     for name in (ORDERED, DISORDERED):
         r = runs[name]
         T = r.profile["T"]

@@ -9,6 +9,8 @@ Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import measure as M
@@ -42,7 +44,9 @@ class Measurements:
         self.kn = sim.params.contact.kn
         self.gamma_pp, self.gamma_wall = sim.params.contact.damping()
         self.wall_speed = sc.info.get("wall_speed", 1.0)
-        self.nu_nominal = sc.mean_volume_fraction  # N pi/6 over the accessible volume
+        # Eq. (27)'s reference: the mean of the 0 <= y <= H profile if no sphere sank below
+        # y = 0 or rose above H (every sphere's whole volume inside the slices), N pi/6 / (H A)
+        self.nu_untrapped = self.n_flow * math.pi / 6.0 / (self.h * self.area)
         self.series = {k: [] for k in SERIES}
         self.profiles = {k: [] for k in PROFILE_FIELDS}
         self.profile_steps: list[int] = []
@@ -129,10 +133,11 @@ class Measurements:
                                                                      self.wall_speed)
             nu_dem = float(np.mean(prof["nu"]))
             out["nu_mean_profile"] = nu_dem
-            # Eq. (27) with the cell's nominal mean volume fraction (0.44 in the paper, psi = pi/3)
+            # Eq. (27) against the untrapped mean of the same slices (the paper's 0.44 is the
+            # mean over its accessible volume, which a 0..H profile never reaches: 0.4555 here)
             out["trapped_thickness_eq27"] = M.trapped_thickness_eq27(self.n_flow, self.lx,
                                                                      self.lz, nu_dem,
-                                                                     self.nu_nominal)
+                                                                     self.nu_untrapped)
         out["profile"] = prof
         s = out["series"]
         avg = s["step"] >= self.average_from if len(s["step"]) else np.zeros(0, bool)

@@ -119,6 +119,8 @@ def test_fig18_quick(quick_results):
     assert len(e) == 6
     # psi = pi/3 walls trap spheres in their gaps even in a short run
     assert np.all(d["delta_count"][:6] > 0) and np.all(d["trapped_per_wall"][:6] >= 1)
+    # trapped spheres lower the mean of the 0..H profile below its untrapped value
+    assert np.all(d["delta_eq27"][:6] > 0)
     assert np.all(np.isfinite(d["nu_disordered"]))
 
 
