@@ -3,6 +3,11 @@ at psi = pi/5, on log-log axes, with Haff's slope -2 drawn for the smallest e.
 
     python examples/fig03_temperature.py --quick     # a small cell, 3 values of e, seconds
     python examples/fig03_temperature.py             # the paper's cell and its 7 values of e
+    python examples/fig03_temperature.py --results results/paper   # the sweep's series, and
+                                                     # one new run at e = 0.2 (not in the sweep)
+
+With --results the curves of e >= 0.5 are the sweep's time series (the fixed 2450 d/V runs
+where there are any, else the runs until steady), so they reach 10x further than 2M steps.
 
 Writes <out>/fig03.png and, per e, <out>/T_e<e>.csv (time, T).
 """
@@ -37,18 +42,37 @@ def temperature_history(scene: dict, e: float, steps: int, every: int) -> tuple:
     return np.array(t), np.array(T)
 
 
+def sweep_curves(results: str) -> dict:
+    """{e: (t, T)} from the sweep's psi = pi/5 runs (a "_long" run where there is one)."""
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper"))
+    import common as C
+
+    curves = {}
+    for e in PAPER_E:
+        for name in (f"psi5_e{e:.2f}_long", f"psi5_e{e:.2f}"):
+            case = C.load_case(os.path.join(results, name))
+            if case is not None:
+                curves[e] = (case.series["time"], case.series["T"])
+                break
+    return curves
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--results", default=None, help="a paper sweep's results folder")
     args = ap.parse_args(argv)
     cfg = QUICK if args.quick else FULL
     out = args.out or os.path.join("results", "fig03" + ("_quick" if args.quick else ""))
     os.makedirs(out, exist_ok=True)
-    curves = {}
+    curves = {} if args.results is None else sweep_curves(args.results)
     for e in cfg["e"]:
-        t, T = temperature_history(cfg["scene"], e, cfg["steps"], cfg["every"])
+        if e in curves:
+            t, T = curves[e]
+        else:
+            t, T = temperature_history(cfg["scene"], e, cfg["steps"], cfg["every"])
         curves[e] = (t, T)
         np.savetxt(os.path.join(out, f"T_e{e}.csv"), np.column_stack([t, T]), delimiter=",",
                    header="time (d/V), mean granular temperature (V^2)", comments="# ")
@@ -59,7 +83,7 @@ def main(argv=None) -> int:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    for e, (t, T) in curves.items():
+    for e, (t, T) in sorted(curves.items()):
         ax.loglog(t[1:], T[1:], label=f"e = {e}")
     e_min = min(curves)
     t, T = curves[e_min]
