@@ -16,6 +16,7 @@ from taichi_shear.params import Params
 from taichi_shear.simulation import Simulation
 
 threads, runtime_threads, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+squeeze = len(sys.argv) > 4  # row capacity cut to the first build's need: later builds overflow
 p = Params.from_dict({
     "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
               "seed": 5},
@@ -26,17 +27,24 @@ backend.init = lambda arch, precision, threads: _init(arch, precision, runtime_t
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     sim = Simulation(p)
+    if squeeze:
+        sim.row_capacity = int(sim.engine.nl.need_row[None])
+        sim.engine = sim._new_engine(sim.row_capacity)
+        sim.engine.load(sim.scene.x, sim.scene.v)
+        sim.engine.prime()
     sim.run(3000)
 wf, steps = sim.engine.take_wall_forces()
 np.savez(out, x=sim.engine.positions(), v=sim.engine.velocities(), wf=wf)
 print(json.dumps({"team": sim.team, "steps": sim.step, "builds": int(sim.engine.nl.builds[None]),
+                  "overflows": sim.overflows,
                   "warnings": [str(w.message) for w in caught]}))
 """
 
 
-def run(tmp_path, name, threads, runtime_threads):
+def run(tmp_path, name, threads, runtime_threads, *extra):
     out = str(tmp_path / f"{name}.npz")
-    r = subprocess.run([sys.executable, "-c", SCRIPT, str(threads), str(runtime_threads), out],
+    r = subprocess.run([sys.executable, "-c", SCRIPT, str(threads), str(runtime_threads), out,
+                        *extra],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout.strip().splitlines()[-1])
@@ -71,3 +79,15 @@ def test_team_that_cannot_run_concurrently_falls_back_to_one_thread(tmp_path):
     for k in ("x", "v", "wf"):
         assert np.array_equal(got[k], one[k]), k
 
+
+
+def test_team_handles_a_list_overflow(tmp_path):
+    """A build that overflows the rows inside the team kernel stops the launch; the driver
+    reallocates and finishes that step on one thread (its force sums in one-thread order), so
+    the run stays equal, to rounding, to a team run that never overflowed."""
+    ref_info, ref = run(tmp_path, "ref", 2, 2)
+    info, got = run(tmp_path, "squeezed", 2, 2, "squeeze")
+    assert info["overflows"] >= 1 and ref_info["overflows"] == 0
+    assert info["team"] == 2 and info["steps"] == 3000
+    np.testing.assert_allclose(got["x"], ref["x"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(got["v"], ref["v"], rtol=0, atol=1e-10)
