@@ -1,7 +1,7 @@
 """Figs. 15-17 of Vescovi et al. (2014): profiles of nu (Fig. 15), u (Fig. 16) and T (Fig. 17)
-at psi = pi/3 for e = 0.5, 0.7 and 0.92, DEM against EKT with (a) Richman's conditions at the
-cell's nominal mean volume fraction (0.44) and (b) neutral walls (no slip, no energy flux) at
-the measured mean volume fraction, which excludes the spheres trapped in the wall gaps.
+at psi = pi/3 for e = 0.5, 0.7 and 0.92, DEM against EKT with (a) Richman's conditions, Eqs.
+(12) and (14), and (b) neutral walls (no slip, no energy flux), both at the measured mean
+volume fraction (as in the paper's caption), which excludes the spheres trapped in the gaps.
 
     python examples/fig15_17_psi3.py            # the paper's cell (runs the sweep cases)
     python examples/fig15_17_psi3.py --quick    # a small cell, a short run (a pipeline check)
@@ -27,8 +27,8 @@ LINES = ("--", "-", "-.")
 
 
 def solutions(run):
-    """{"richman": EKT at the nominal nu, "neutral": EKT at the measured nu}."""
-    return {"richman": C.solve_ekt(run, "richman"),
+    """{"richman": ..., "neutral": ...}: EKT at the measured mean nu."""
+    return {"richman": C.solve_ekt(run, "richman", run.nu_measured),
             "neutral": C.solve_ekt(run, "neutral", run.nu_measured)}
 
 
@@ -37,8 +37,8 @@ def main(argv=None) -> int:
     _, out = C.folders(args)
     runs = C.cases_for(CASES, args)
     ekts = {n: solutions(r) for n, r in runs.items()}
-    titles = {"richman": "(a) Richman, nominal mean nu",
-              "neutral": "(b) neutral walls, measured mean nu"}
+    titles = {"richman": "(a) Richman, Eqs. (12) and (14)",
+              "neutral": "(b) neutral walls, u_w = Q_w = 0"}
     plt = C.pyplot()
     for fname, key, label, scale in FIGURES:
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), sharey=True, sharex=True)
