@@ -21,6 +21,7 @@ import common as C  # noqa: E402
 
 E_VALUES = ("0.50", "0.70", "0.92")
 CASES = [f"psi3_e{e}" for e in E_VALUES]
+LONG = {"psi3_e0.50": "psi3_e0.50_long", "psi3_e0.70": "psi3_e0.70_long"}  # 2450 d/V runs
 FIGURES = (("fig15.png", "nu", r"$\nu$", "linear"), ("fig16.png", "u", "u / V", "linear"),
            ("fig17.png", "T", "T / V$^2$", "log"))
 LINES = ("--", "-", "-.")
@@ -35,7 +36,9 @@ def solutions(run):
 def main(argv=None) -> int:
     args = C.figure_parser(__doc__).parse_args(argv)
     _, out = C.folders(args)
-    runs = C.cases_for(CASES, args)
+    got = C.cases_for(CASES + list(LONG.values()), args)
+    runs = {n: got[n] for n in CASES}
+    longs = {n: got[m] for n, m in LONG.items()}
     ekts = {n: solutions(r) for n, r in runs.items()}
     titles = {"richman": "(a) Richman, Eqs. (12) and (14)",
               "neutral": "(b) neutral walls, u_w = Q_w = 0"}
@@ -47,6 +50,10 @@ def main(argv=None) -> int:
                 pr = run.profile
                 a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="o", ms=4, c=f"C{k}",
                            mfc="none", label=f"DEM {run.label()}")
+                if name in longs:
+                    lp = longs[name].profile
+                    a.plot(lp[key], lp["y"], "x", c=f"C{k}", ms=5,
+                           label=f"DEM e = {run.e:g}, {longs[name].summary['time']:.0f} d/V")
                 r = ekts[name][bc]
                 if r.success:
                     a.plot(getattr(r, key), r.y, LINES[k % 3], c=f"C{k}",
@@ -64,6 +71,9 @@ def main(argv=None) -> int:
             for bc, r in ekts[name].items():
                 cols[f"{key}_{bc}_{tag}"] = np.interp(y, r.y, getattr(r, key)) if r.success \
                     else np.full(len(y), np.nan)
+        if name in longs:
+            for key in ("nu", "u", "T"):
+                cols[f"{key}_dem_long_{tag}"] = longs[name].profile[key]
     C.write_csv(os.path.join(out, "fig15_17.csv"), cols)
     print("| e | measured mean nu | DEM slip | DEM s/p | EKT s/p Richman | EKT s/p neutral |"
           " DEM T centre / T wall |")
@@ -73,6 +83,11 @@ def main(argv=None) -> int:
         print(f"| {run.e:g} | {run.nu_measured:.3f} | {run.wall('slip'):.3f} | "
               f"{run.s_over_p:.3f} | {ekts[name]['richman'].s_over_p:.3f} | "
               f"{ekts[name]['neutral'].s_over_p:.3f} | {T[len(T) // 2] / run.T0:.2f} |")
+    for lr in longs.values():
+        T = lr.profile["T"]
+        print(f"{lr.name}: slip {lr.wall('slip'):.3f}, s/p {lr.s_over_p:.3f}, measured mean nu "
+              f"{lr.nu_measured:.4f}, T centre / T wall {T[len(T) // 2] / lr.T0:.2f} after "
+              f"{lr.summary['time']:.0f} d/V")
     print(f"figures in {out}")
     return 0
 

@@ -21,12 +21,13 @@ import common as C  # noqa: E402
 E_VALUES = ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")
 GROUPS = (("psi5", "corrected", False, "o"), ("psi3", "neutral", True, "s"))
 LONG = [f"psi5_e{e}_long" for e in ("0.50", "0.60", "0.70", "0.80")]  # fixed 2450 d/V runs
+LONG3 = ["psi3_e0.50_long", "psi3_e0.70_long"]
 
 
 def main(argv=None) -> int:
     args = C.figure_parser(__doc__).parse_args(argv)
     _, out = C.folders(args)
-    runs = C.cases_for([f"{g}_e{e}" for g, *_ in GROUPS for e in E_VALUES] + LONG, args)
+    runs = C.cases_for([f"{g}_e{e}" for g, *_ in GROUPS for e in E_VALUES] + LONG + LONG3, args)
     plt = C.pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.3))
     cols = {}
@@ -51,9 +52,16 @@ def main(argv=None) -> int:
     ax.errorbar([r.e for r in longs], [r.s_over_p for r in longs],
                 yerr=[r.s_over_p_err() for r in longs], fmt="x", c="k", ms=8,
                 label=f"DEM, psi = pi/5, after {longs[0].summary['time']:.0f} d/V")
-    cols.update({"e_long": [r.e for r in longs], "s_over_p_long": [r.s_over_p for r in longs]})
-    print("long runs (psi = pi/5): " + ", ".join(f"e = {r.e:g}: s/p {r.s_over_p:.3f}"
-                                                  for r in longs))
+    longs3 = [runs[n] for n in LONG3]
+    ax.errorbar([r.e for r in longs3], [r.s_over_p for r in longs3],
+                yerr=[r.s_over_p_err() for r in longs3], fmt="+", c="k", ms=9,
+                label=f"DEM, psi = pi/3, after {longs3[0].summary['time']:.0f} d/V")
+    cols.update({"e_long": [r.e for r in longs], "s_over_p_long": [r.s_over_p for r in longs],
+                 "e_long_psi3": [r.e for r in longs3],
+                 "s_over_p_long_psi3": [r.s_over_p for r in longs3]})
+    for tag, sel in (("pi/5", longs), ("pi/3", longs3)):
+        print(f"long runs (psi = {tag}): " + ", ".join(f"e = {r.e:g}: s/p {r.s_over_p:.3f}"
+                                                        for r in sel))
     ax.set(xlabel="e", ylabel="s / p", title="stress ratio at the walls")
     ax.legend(fontsize=8)
     C.save(fig, out, "fig19.png")
