@@ -22,7 +22,7 @@ import common as C  # noqa: E402
 
 E_VALUES = ("0.50", "0.70", "0.92")
 CASES = [f"psi5_e{e}" for e in E_VALUES]
-LONG = {"psi5_e0.50": "psi5_e0.50_long", "psi5_e0.70": "psi5_e0.70_long"}  # 2450 d/V runs
+LONG = {f"psi5_e{e}": f"psi5_e{e}_long" for e in E_VALUES}  # the fixed 2450 d/V runs
 BCS = (("richman", "(a) Richman, Eq. (12)"), ("corrected", "(b) Eq. (26)"))
 FIGURES = (("fig11.png", "nu", r"$\nu$", "linear"), ("fig12.png", "u", "u / V", "linear"),
            ("fig13.png", "T", "T / V$^2$", "log"))

@@ -20,7 +20,7 @@ import common as C  # noqa: E402
 
 E_VALUES = ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")
 CASES = [f"psi5_e{e}" for e in E_VALUES]
-LONG = [f"psi5_e{e}_long" for e in ("0.50", "0.60", "0.70", "0.80")]  # fixed 2450 d/V runs
+LONG = [f"psi5_e{e}_long" for e in ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")]  # fixed 2450 d/V runs
 
 
 def eq26(e: float) -> float:
