@@ -57,11 +57,11 @@ def continue_with_movie(case_dir: str, path: str, view: str, coloring: str, fram
 
 def main(argv=None) -> int:
     ap = C.figure_parser(__doc__)
-    ap.add_argument("--frames", type=int, default=None, help="frames per movie (default 160)")
+    ap.add_argument("--frames", type=int, default=None, help="frames per movie (default 120)")
     ap.add_argument("--every", type=int, default=2000, help="steps between frames (2000)")
-    ap.add_argument("--size", default="640x360", help="WIDTHxHEIGHT (640x360)")
+    ap.add_argument("--size", default="480x270", help="WIDTHxHEIGHT (480x270)")
     args = ap.parse_args(argv)
-    frames = args.frames or (4 if args.quick else 160)
+    frames = args.frames or (4 if args.quick else 120)
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:

@@ -153,4 +153,4 @@ def test_movies_quick(quick_results):
 
     for name in ("trapped_psi3.mp4", "s_shape_psi5.mp4"):
         frames = iio.imread(out / name)  # (frames, height, width, 3)
-        assert frames.shape[0] == 4 and frames.shape[1] == 360 and frames.std() > 10
+        assert frames.shape[0] == 4 and frames.shape[1] == 270 and frames.std() > 10
