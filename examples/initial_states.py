@@ -1,7 +1,8 @@
 """The paper's check that the steady state does not depend on the initial state (Sec. III):
-psi = pi/5, e = 0.8, from rest and from the linear velocity profile, same N and seed.  Plots
-the mean temperature against time and the steady profiles of both runs, and prints their
-averaged T, s/p and slip with block-averaged errors.
+psi = pi/5, e = 0.8, from the linear velocity profile (with 0.1 V noise), from rest, and from
+rest with the same noise; same N and seed, 2400 d/V each.  Plots the mean temperature against
+time and the final profiles, and prints the averaged T, s/p and slip of each start against the
+linear one, with block-averaged errors.
 
     python examples/initial_states.py            # the paper's cell (runs the sweep cases)
     python examples/initial_states.py --quick    # a small cell, a short run (a pipeline check)
@@ -18,7 +19,8 @@ import sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper"))
 import common as C  # noqa: E402
 
-CASES = {"linear": "psi5_e0.80", "rest": "psi5_e0.80_rest"}
+CASES = {"linear": "psi5_e0.80_long", "rest": "psi5_e0.80_rest",
+         "rest + noise": "psi5_e0.80_rest_noise"}
 
 
 def main(argv=None) -> int:
@@ -34,7 +36,7 @@ def main(argv=None) -> int:
         axes[0].loglog(t[ok], T[ok], "-", c=f"C{k}", label=f"from {start} ({r.label()})")
         for a, key in zip(axes[1:], ("nu", "u", "T")):
             pr = r.profile
-            a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="os"[k], ms=4, c=f"C{k}",
+            a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="osD"[k], ms=4, c=f"C{k}",
                        mfc="none", label=f"from {start}")
     axes[0].set(xlabel="t / (d/V)", ylabel=r"$\bar T$ / V$^2$", title="mean temperature")
     for a, label in zip(axes[1:], (r"$\nu$", "u / V", "T / V$^2$")):
@@ -42,19 +44,24 @@ def main(argv=None) -> int:
     for a in axes[:2]:
         a.legend(fontsize=8)
     C.save(fig, out, "initial_states.png")
-    lin, rest = runs["linear"], runs["rest"]
+    lin = runs["linear"]
     C.write_csv(os.path.join(out, "initial_states.csv"), {
-        "y": lin.profile["y"], **{f"{key}_{s}": runs[s].profile[key] for s in runs
-                                 for key in ("nu", "u", "T")}})
-    for name in ("T", "s_over_p", "slip"):
-        a, b = value(lin, name), value(rest, name)
-        sigma = math.hypot(a[1], b[1])
-        diff = f"{abs(a[0] - b[0]) / sigma:.1f} combined errors" if sigma > 0 else \
-            f"{abs(a[0] - b[0]) / abs(a[0]):.1%}"
-        print(f"{name}: from linear {a[0]:.4g} +- {a[1]:.2g}, from rest {b[0]:.4g} +- "
-              f"{b[1]:.2g}; difference {diff}")
-    print(f"steady at step: linear {lin.m.get('steady_step')}, rest {rest.m.get('steady_step')}; "
-          f"figures in {out}")
+        "y": lin.profile["y"], **{f"{key}_{s.replace(' + ', '_')}": runs[s].profile[key]
+                                 for s in runs for key in ("nu", "u", "T")}})
+    for start in ("rest", "rest + noise"):
+        other = runs[start]
+        for name in ("T", "s_over_p", "slip"):
+            a, b = value(lin, name), value(other, name)
+            sigma = math.hypot(a[1], b[1])
+            diff = f"{abs(a[0] - b[0]) / sigma:.1f} combined errors" if sigma > 0 else \
+                f"{abs(a[0] - b[0]) / abs(a[0]):.1%}"
+            print(f"{name}: from linear {a[0]:.4g} +- {a[1]:.2g}, from {start} {b[0]:.4g} +- "
+                  f"{b[1]:.2g}; difference {diff}")
+        print(f"{start}: core nu {max(other.profile['nu']):.3f} (linear "
+              f"{max(lin.profile['nu']):.3f}), slip bottom / top {other.m['slip_bottom']:.3f} / "
+              f"{other.m['slip_top']:.3f} (linear {lin.m['slip_bottom']:.3f} / "
+              f"{lin.m['slip_top']:.3f})")
+    print(f"figures in {out}")
     return 0
 
 

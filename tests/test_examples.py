@@ -139,12 +139,13 @@ def test_fig19_quick(quick_results):
 def test_initial_states_quick(quick_results):
     out, text = figure("initial_states.py", quick_results)
     assert (out / "initial_states.png").stat().st_size > 1000
-    assert "from linear" in text and "from rest" in text
+    assert "from linear" in text and "from rest + noise" in text
     d = csv(out / "initial_states.csv")
-    # from rest the cell is sheared only through the top wall in 5 d/V: the lower half
+    # from rest the cell is sheared only through the top wall in 10 d/V: the lower half
     # barely moves, while the linear start keeps its profile
     half = len(d) // 2
     assert np.all(d["u_rest"][:half] < d["u_linear"][:half])
+    assert np.all(d["u_rest_noise"][:half] < d["u_linear"][:half])
 
 
 def test_movies_quick(quick_results):
