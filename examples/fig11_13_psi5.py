@@ -15,8 +15,6 @@ from __future__ import annotations
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper"))
 import common as C  # noqa: E402
 
@@ -26,27 +24,6 @@ LONG = {f"psi5_e{e}": f"psi5_e{e}_long" for e in E_VALUES}  # the fixed 2450 d/V
 BCS = (("richman", "(a) Richman, Eq. (12)"), ("corrected", "(b) Eq. (26)"))
 FIGURES = (("fig11.png", "nu", r"$\nu$", "linear"), ("fig12.png", "u", "u / V", "linear"),
            ("fig13.png", "T", "T / V$^2$", "log"))
-LINES = ("--", "-", "-.")
-
-
-def profile_figure(plt, runs, longs, ekts, key, label, scale):
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), sharey=True, sharex=True)
-    for a, (bc, title) in zip(axes, BCS):
-        for k, (name, run) in enumerate(runs.items()):
-            pr = run.profile
-            a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="o", ms=4, c=f"C{k}",
-                       mfc="none", label=f"DEM {run.label()}")
-            if name in longs:
-                lp = longs[name].profile
-                a.plot(lp[key], lp["y"], "x", c=f"C{k}", ms=5,
-                       label=f"DEM e = {run.e:g}, {longs[name].summary['time']:.0f} d/V")
-            r = ekts[name][bc]
-            if r.success:
-                a.plot(getattr(r, key), r.y, LINES[k % 3], c=f"C{k}", label=f"EKT e = {run.e:g}")
-        a.set(title=title, xlabel=label, xscale=scale)
-    axes[0].set(ylabel="y / d", ylim=(0, next(iter(runs.values())).h))
-    axes[0].legend(fontsize=7)
-    return fig
 
 
 def main(argv=None) -> int:
@@ -58,21 +35,9 @@ def main(argv=None) -> int:
     ekts = {n: {bc: C.solve_ekt(r, bc) for bc, _ in BCS} for n, r in runs.items()}
     plt = C.pyplot()
     for fname, key, label, scale in FIGURES:
-        C.save(profile_figure(plt, runs, longs, ekts, key, label, scale), out, fname)
-    cols = {}
-    for name, run in runs.items():
-        y = run.profile["y"]
-        tag = f"e{run.e:g}"
-        cols[f"y_{tag}"] = y
-        for key in ("nu", "u", "T"):
-            cols[f"{key}_dem_{tag}"] = run.profile[key]
-            for bc, _ in BCS:
-                r = ekts[name][bc]
-                cols[f"{key}_{bc}_{tag}"] = np.interp(y, r.y, getattr(r, key)) if r.success \
-                    else np.full(len(y), np.nan)
-        if name in longs:
-            for key in ("nu", "u", "T"):
-                cols[f"{key}_dem_long_{tag}"] = longs[name].profile[key]
+        C.save(C.profile_figure(plt, runs, longs, ekts, key, label, scale, dict(BCS)), out,
+               fname)
+    cols = C.profile_columns(runs, longs, ekts)
     C.write_csv(os.path.join(out, "fig11_13.csv"), cols)
     print("| e | DEM slip | EKT slip Richman | EKT slip Eq. 26 | DEM T0 | EKT T0 Richman | "
           "EKT T0 Eq. 26 |")

@@ -14,8 +14,6 @@ from __future__ import annotations
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper"))
 import common as C  # noqa: E402
 
@@ -24,7 +22,6 @@ CASES = [f"psi3_e{e}" for e in E_VALUES]
 LONG = {"psi3_e0.50": "psi3_e0.50_long", "psi3_e0.70": "psi3_e0.70_long"}  # 2450 d/V runs
 FIGURES = (("fig15.png", "nu", r"$\nu$", "linear"), ("fig16.png", "u", "u / V", "linear"),
            ("fig17.png", "T", "T / V$^2$", "log"))
-LINES = ("--", "-", "-.")
 
 
 def solutions(run):
@@ -44,36 +41,8 @@ def main(argv=None) -> int:
               "neutral": "(b) neutral walls, u_w = Q_w = 0"}
     plt = C.pyplot()
     for fname, key, label, scale in FIGURES:
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), sharey=True, sharex=True)
-        for a, bc in zip(axes, titles):
-            for k, (name, run) in enumerate(runs.items()):
-                pr = run.profile
-                a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="o", ms=4, c=f"C{k}",
-                           mfc="none", label=f"DEM {run.label()}")
-                if name in longs:
-                    lp = longs[name].profile
-                    a.plot(lp[key], lp["y"], "x", c=f"C{k}", ms=5,
-                           label=f"DEM e = {run.e:g}, {longs[name].summary['time']:.0f} d/V")
-                r = ekts[name][bc]
-                if r.success:
-                    a.plot(getattr(r, key), r.y, LINES[k % 3], c=f"C{k}",
-                           label=f"EKT e = {run.e:g}")
-            a.set(title=titles[bc], xlabel=label, xscale=scale)
-        axes[0].set(ylabel="y / d", ylim=(0, next(iter(runs.values())).h))
-        axes[0].legend(fontsize=7)
-        C.save(fig, out, fname)
-    cols = {}
-    for name, run in runs.items():
-        tag, y = f"e{run.e:g}", run.profile["y"]
-        cols[f"y_{tag}"] = y
-        for key in ("nu", "u", "T"):
-            cols[f"{key}_dem_{tag}"] = run.profile[key]
-            for bc, r in ekts[name].items():
-                cols[f"{key}_{bc}_{tag}"] = np.interp(y, r.y, getattr(r, key)) if r.success \
-                    else np.full(len(y), np.nan)
-        if name in longs:
-            for key in ("nu", "u", "T"):
-                cols[f"{key}_dem_long_{tag}"] = longs[name].profile[key]
+        C.save(C.profile_figure(plt, runs, longs, ekts, key, label, scale, titles), out, fname)
+    cols = C.profile_columns(runs, longs, ekts)
     C.write_csv(os.path.join(out, "fig15_17.csv"), cols)
     print("| e | measured mean nu | DEM slip | DEM s/p | EKT s/p Richman | EKT s/p neutral |"
           " DEM T centre / T wall |")

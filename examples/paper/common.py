@@ -199,5 +199,49 @@ def save(fig, out: str, name: str) -> str:
     return path
 
 
+LINES = ("--", "-", "-.")  # EKT line styles, one per e, as in the paper's figures
+
+
+def profile_figure(plt, runs: dict, longs: dict, ekts: dict, key: str, label: str, scale: str,
+                   titles: dict):
+    """Two panels, one per EKT variant of ``titles`` ({bc: title}): the DEM profiles ``key`` of
+    ``runs`` ({name: Case}, circles; their long runs ``longs`` {name: Case}, crosses) and the
+    EKT solutions ``ekts`` ({name: {bc: EKTResult}}, lines)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3), sharey=True, sharex=True)
+    for a, (bc, title) in zip(axes, titles.items()):
+        for k, (name, run) in enumerate(runs.items()):
+            pr = run.profile
+            a.errorbar(pr[key], pr["y"], xerr=pr[key + "_err"], fmt="o", ms=4, c=f"C{k}",
+                       mfc="none", label=f"DEM {run.label()}")
+            if name in longs:
+                lp = longs[name].profile
+                a.plot(lp[key], lp["y"], "x", c=f"C{k}", ms=5,
+                       label=f"DEM e = {run.e:g}, {longs[name].summary['time']:.0f} d/V")
+            r = ekts[name][bc]
+            if r.success:
+                a.plot(getattr(r, key), r.y, LINES[k % 3], c=f"C{k}", label=f"EKT e = {run.e:g}")
+        a.set(title=title, xlabel=label, xscale=scale)
+    axes[0].set(ylabel="y / d", ylim=(0, next(iter(runs.values())).h))
+    axes[0].legend(fontsize=7)
+    return fig
+
+
+def profile_columns(runs: dict, longs: dict, ekts: dict) -> dict:
+    """CSV columns of profile_figure's data: per e, y and nu, u, T of the DEM, of its long run
+    and of each EKT variant interpolated to the DEM slices (NaN where EKT failed)."""
+    cols = {}
+    for name, run in runs.items():
+        tag, y = f"e{run.e:g}", run.profile["y"]
+        cols[f"y_{tag}"] = y
+        for key in ("nu", "u", "T"):
+            cols[f"{key}_dem_{tag}"] = run.profile[key]
+            for bc, r in ekts[name].items():
+                cols[f"{key}_{bc}_{tag}"] = np.interp(y, r.y, getattr(r, key)) if r.success \
+                    else np.full(len(y), np.nan)
+            if name in longs:
+                cols[f"{key}_dem_long_{tag}"] = longs[name].profile[key]
+    return cols
+
+
 def psi_tag(psi: float) -> str:
     return "pi/5" if abs(psi - PI5) < 1e-9 else "pi/3" if abs(psi - PI3) < 1e-9 else f"{psi:.3f}"
