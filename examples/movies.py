@@ -73,6 +73,11 @@ def main(argv=None) -> int:
     results, out = C.folders(args)
     C.cases_for([case for _, case, _, _ in MOVIES], args)
     for name, case, view, coloring in MOVIES:
+        if not os.path.exists(os.path.join(results, case, "final_state.npz")):
+            ap.error(f"{results}/{case} has no final_state.npz (the committed results/paper "
+                     f"leaves state files out): run the sweep into another folder, e.g. "
+                     f"taichi-shear sweep {C.SWEEP_FILE[args.quick]} --results runs/paper --only "
+                     f"{case}, and pass --results runs/paper")
         path = os.path.join(out, name)
         n = continue_with_movie(os.path.join(results, case), path, view, coloring, frames,
                                 args.every, width, height)
