@@ -404,7 +404,7 @@ class Engine:
         the flattening offsets; after the flattening (5) the pairs' shares; always the decision
         every member reads next."""
         if ti.static(kind == 1):
-            vmax2 = 0.0
+            vmax2 = ti.cast(0.0, ti.f64)  # the members' speeds are stored in f64
             for k in ti.static(range(self.team)):
                 vmax2 = ti.max(vmax2, self.vmax_member[k])
             self.travel[None] += self.dt * ti.sqrt(vmax2)
