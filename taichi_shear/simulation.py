@@ -116,21 +116,28 @@ class Simulation:
                         self.params.run.max_overlap, backend.dtype(self.params.run.precision),
                         self.mode, row_cap, self.team)
 
+    def _fresh_engine(self, old: E.Engine, state: dict, wall: np.ndarray) -> E.Engine:
+        """A new engine (self.row_capacity, self.team) holding ``state`` (x, v, acc, step) and
+        the wall sums ``wall``, with the old engine's build count and wall-sum start."""
+        new = self._new_engine(self.row_capacity)
+        new.load(state["x"], state["v"], state["acc"])
+        new.steps[None] = state["step"]
+        new.nl.builds[None] = old.nl.builds[None]
+        new.wall_force.from_numpy(wall)
+        new.wall_steps0 = old.wall_steps0
+        return new
+
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""
         old = self.engine
         self.row_capacity = max(self.row_capacity, int(math.ceil(old.nl.need_row[None] * GROWTH)))
         self.overflows += 1
-        new = self._new_engine(self.row_capacity)
-        good = old.good_state()  # carry the last good state over to the new fields
-        new.load(good["x"], good["v"], good["acc"])
-        new.steps[None] = good["step"]
+        good = old.good_state()  # the new backup: the last good state and its wall sums
+        new = self._fresh_engine(old, good, good["wall_force"])
         new.keep_good()
         new.load(old.positions(), old.velocities(), old.accelerations())
         new.steps[None] = old.steps[None]
-        new.nl.builds[None] = old.nl.builds[None]
         new.wall_force.from_numpy(old.wall_force.to_numpy())
-        new.wall_steps0 = old.wall_steps0
         self.engine = new
         new.finish_interrupted_step()
 
@@ -141,15 +148,9 @@ class Simulation:
 
         old = self.engine
         good = old.good_state()
-        wall, steps0 = good["wall_force"], old.wall_steps0
         self.team = 1
-        self.engine = new = self._new_engine(self.row_capacity)
-        new.load(good["x"], good["v"], good["acc"])
-        new.steps[None] = good["step"]
-        new.nl.builds[None] = old.nl.builds[None]
+        self.engine = new = self._fresh_engine(old, good, good["wall_force"])
         new.rebuild()
-        new.wall_force.from_numpy(wall)
-        new.wall_steps0 = steps0
         new.keep_good()
         warnings.warn(f"run.threads = {self.params.run.threads}: the threads did not run "
                       f"concurrently; continuing on one thread from step {good['step']}",

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(HERE, "..", "examples")
@@ -43,7 +44,6 @@ def test_fig10_quick(tmp_path):
 # Their --quick mode runs examples/paper/sweep_quick.toml (the sweep's case names in a small
 # cell, 5 d/V): far from steady, so the checks are of the pipeline and of what must hold in any
 # sheared cell, not of the paper's numbers (those are in docs/reproduction.md).
-import pytest  # noqa: E402
 
 
 @pytest.fixture(scope="module")
