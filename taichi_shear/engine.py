@@ -44,6 +44,7 @@ sums each sphere's force as (its member-0 buffer) + (member 1's) + ..., a fixed 
 fixed T: bit-identical run to run for the same T, equal to one thread to rounding.
 """
 
+
 import numpy as np
 import taichi as ti
 
@@ -140,7 +141,12 @@ class Engine:
         self.wall_of = ti.field(ti.i32, max(1, scene.n_wall))
         if scene.n_wall:
             self.wall_of.from_numpy(np.asarray(scene.wall_id, dtype=np.int32))
-        self.travel = ti.field(ti.f64, ())  # bound on any sphere's displacement since the build
+        # the neighbour list's build positions (unwrapped along with the spheres) and age
+        # the neighbour list's age: drifts since its build, and the sum over those drifts of
+        # dt max_i |v_i - u_ref(y_i)| (d), the bound of age_list
+        self.since_build = ti.field(ti.i32, ())
+        self.list_travel = ti.field(ti.f64, ())
+        self.ref_u0, self.ref_y0, self.ref_rate = reference_shear(scene)
         self.status = ti.field(ti.i32, ())
         self.err_index = ti.field(ti.i32, ())
         self.err_value = ti.field(ti.f64, ())
@@ -150,7 +156,7 @@ class Engine:
         t = self.team
         self.frc_extra = ti.Vector.field(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
         self.wall_extra = ti.Vector.field(3, ti.f64, (max(1, t - 1), 2))
-        self.vmax_member = ti.field(ti.f64, t)
+        self.wmax_member = ti.field(ti.f64, t)  # each member's largest |v - u_ref|^2
         self.pair_lo = ti.field(ti.i32, t + 1)
         self.member_rows = ti.field(ti.i32, t)  # pairs in each member's rows (a team build)
         self.row_lo = ti.field(ti.i32, t + 1)  # where each member's rows start in the pairs
@@ -202,16 +208,14 @@ class Engine:
     @ti.func
     def flat_wall_forces(self, y, vy):
         """y-forces (rho_p d^2 V^2) of the bottom and top flat walls on a sphere at height y with
-        predicted y-velocity vy (zero when it does not touch them)."""
+        predicted y-velocity vy (zero when it does not touch them); branch-free."""
         f_lo = ti.cast(0.0, self.dtype)
         f_hi = ti.cast(0.0, self.dtype)
         if ti.static(self.flat_walls):
             d_lo = self.radius - (y - self.y_lo)
-            if d_lo > 0.0:
-                f_lo = normal_force(d_lo, vy, self.kn, self.gamma_wall)
+            f_lo = ti.select(d_lo > 0.0, normal_force(d_lo, vy, self.kn, self.gamma_wall), 0.0)
             d_hi = self.radius - (self.y_hi - y)
-            if d_hi > 0.0:
-                f_hi = -normal_force(d_hi, -vy, self.kn, self.gamma_wall)
+            f_hi = ti.select(d_hi > 0.0, -normal_force(d_hi, -vy, self.kn, self.gamma_wall), 0.0)
         return ti.Vector([f_lo, f_hi])
 
     @ti.func
@@ -242,27 +246,28 @@ class Engine:
                 self.frc_extra[t - 1, i] += f
 
     @ti.func
-    def total_force(self, i):
-        """Sphere i's summed force (member 0's buffer, then the others' in order), emptying
-        the other members' buffers for the next step."""
+    def force_sum(self, i):
+        """Sphere i's summed force: member 0's buffer, then the other members' in order."""
         f = self.frc[i]
         if ti.static(self.team > 1):
             for k in ti.static(range(self.team - 1)):
                 f += self.frc_extra[k, i]
-                self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
         return f
 
     @ti.func
-    def record_flat_wall_forces(self, y, vy, t):
-        """The flat walls' share of this step's force on the walls (minus that on the sphere),
-        and the sphere's y-force from them."""
-        f = self.flat_wall_forces(y, vy)
-        if ti.static(self.flat_walls):
-            if f[0] != 0.0:
-                self.wall_add(t, 0, ti.Vector([0.0, -f[0], 0.0]))
-            if f[1] != 0.0:
-                self.wall_add(t, 1, ti.Vector([0.0, -f[1], 0.0]))
-        return f[0] + f[1]
+    def clear_extra_forces(self, i):
+        """Empty the other members' buffers of sphere i for the next step."""
+        if ti.static(self.team > 1):
+            for k in ti.static(range(self.team - 1)):
+                if not is_zero(self.frc_extra[k, i]):
+                    self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+
+    @ti.func
+    def total_force(self, i):
+        """Sphere i's summed force, emptying the other members' buffers for the next step."""
+        f = self.force_sum(i)
+        self.clear_extra_forces(i)
+        return f
 
     @ti.func
     def init_force(self, i):
@@ -282,29 +287,115 @@ class Engine:
         """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
         then the first half-kick and drift of the next, the guards, and its force buffer started
         with the flat-wall force at the new position.  One pass over memory for both halves.
-        t: the team member doing it.  Returns the squared drift speed (V^2)."""
-        v, a = self.v[i], self.acc[i]
+        t: the team member doing it.  Returns |v - u_ref(y)|^2 (V^2) for :meth:`age_list`.
+
+        Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
+        and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
+        the full update gives it), tested with one branch; the rest take :meth:`drift_busy`."""
+        v, a, f = self.v[i], self.acc[i], self.force_sum(i)
+        x = self.x[i] + self.dt * v
+        quiet = (is_zero(f) & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
+                 & (v.norm_sqr() * self.dt * self.dt <= self.half_skin * self.half_skin))
+        if quiet:
+            self.x[i] = x
+        else:
+            x, v = self.drift_busy(i, kick, t, v, a, f)
+        return self.flow_deviation2(x, v)
+
+    @ti.func
+    def drift_busy(self, i, kick, t, v, a, f):
+        """:meth:`drift_flowing` of a sphere that is not quiet, from its loaded v, acc and summed
+        force f; writes a field only where its value changes.  Returns the new (x, v)."""
+        self.clear_extra_forces(i)
         if kick:
-            a = self.total_force(i) * self.inv_mass
+            a_new = f * self.inv_mass
+            if any_differ(a_new, a):
+                self.acc[i] = a_new
+            a = a_new
             v += self.half_dt * a
-            self.acc[i] = a
         v += self.half_dt * a
         self.v[i] = v
         x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
         self.x[i] = x
-        v2 = v.norm_sqr()
-        self.check_sphere(i, x, v2)
-        vy_pred = v[1] + self.half_dt * a[1]
-        fy = self.record_flat_wall_forces(x[1], vy_pred, t)
-        self.frc[i] = ti.Vector([0.0, fy, 0.0], dt=self.dtype)
-        return v2
+        self.check_sphere(i, x, v.norm_sqr())
+        fw = self.flat_wall_forces(x[1], v[1] + self.half_dt * a[1])
+        self.flat_wall_reaction(t, fw[0], fw[1])
+        f_start = ti.Vector([0.0, fw[0] + fw[1], 0.0], dt=self.dtype)
+        if any_differ(f_start, self.frc[i]):
+            self.frc[i] = f_start
+        return x, v
+
+    @ti.func
+    def inside_periodic(self, x):
+        """Whether x lies in [0, L) along every periodic axis (no wrap needed; NaN is not)."""
+        ok = (x[0] >= 0.0) & (x[0] < self.box[0]) & (x[2] >= 0.0) & (x[2] < self.box[2])
+        if ti.static(self.periodic_y):
+            ok = ok & (x[1] >= 0.0) & (x[1] < self.box[1])
+        return ok
+
+    @ti.func
+    def off_flat_walls(self, y):
+        """Whether a sphere at height y is clear of the flat walls (and so inside the cell)."""
+        ok = True
+        if ti.static(self.flat_walls):
+            ok = (y >= self.y_lo + self.radius) & (y <= self.y_hi - self.radius)
+        elif ti.static(not self.periodic_y):
+            ok = (y >= self.y_lo) & (y <= self.y_hi)
+        return ok
 
     @ti.func
     def drift_wall(self, i):
-        """Wall sphere i moves rigidly with its wall; returns its squared speed."""
+        """Wall sphere i moves rigidly with its wall; returns |v - u_ref(y)|^2 (V^2)."""
         v = self.v[i]
-        self.x[i] = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
-        return v.norm_sqr()
+        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        self.x[i] = x
+        return self.flow_deviation2(x, v)
+
+    @ti.func
+    def flow_deviation2(self, x, v):
+        """|v - u_ref(y)|^2 for a sphere at x with velocity v (u_ref: :func:`reference_shear`)."""
+        w = v
+        w[0] -= self.ref_u0 + self.ref_rate * (x[1] - self.ref_y0)
+        return w.norm_sqr()
+
+    @ti.func
+    def flat_wall_reaction(self, t, f_lo, f_hi):
+        """Add minus the flat walls' y-forces on a sphere to the walls' sums."""
+        if ti.static(self.flat_walls):
+            if f_lo != 0.0:
+                self.wall_add(t, 0, ti.Vector([0.0, -f_lo, 0.0]))
+            if f_hi != 0.0:
+                self.wall_add(t, 1, ti.Vector([0.0, -f_hi, 0.0]))
+
+    @ti.func
+    def drift_range(self, lo, hi, wlo, whi, kick, t):
+        """Drift of flowing spheres lo..hi-1 and wall spheres wlo..whi-1 by one thread (the serial
+        mode; ``kick`` a constant, so each case compiles without the other's loads).  Returns
+        the largest |v - u_ref(y)|^2 (V^2, f64) for :meth:`age_list`."""
+        w2 = ti.cast(0.0, self.dtype)
+        for i in range(lo, hi):
+            w2 = ti.max(w2, self.drift_flowing(i, kick, t))
+        for i in range(wlo, whi):
+            w2 = ti.max(w2, self.drift_wall(i))
+        return ti.cast(w2, ti.f64)
+
+    @ti.func
+    def age_list(self, w2max):
+        """Count one more drift in the list's age, w2max being the drift's largest
+        |v_i - u_ref(y_i)|^2; returns 1 when the list must be rebuilt before the forces.
+
+        With w_i = v_i - u_ref(y_i) and S the sum of dt max_i |w_i| over the drifts since the
+        build, every sphere has moved from the reference flow by at most S.  A pair not in the
+        list was r0 >= r_list = 1 + skin apart at the build; the reference flow (rate a) has
+        since moved it apart along x by a t times its y separation, at most |a| t (r0 + 2 S).
+        So its separation is at least r_list (1 - |a| t) - 2 S (1 + |a| t), and no contact is
+        missed while that stays above 1 (to first order in dt: u_ref is taken at the drift's
+        end).  With a = 0 this is the usual rule S < skin / 2."""
+        self.since_build[None] += 1
+        self.list_travel[None] += self.dt * ti.sqrt(w2max)
+        at = ti.abs(self.ref_rate) * self.dt * ti.cast(self.since_build[None], ti.f64)
+        left = self.nl.r_list * (1.0 - at) - 2.0 * self.list_travel[None] * (1.0 + at)
+        return 1 if left <= self.sigma else 0
 
     @ti.func
     def pair_force(self, i, j, xi, react: ti.template(), t):
@@ -357,9 +448,10 @@ class Engine:
 
     @ti.func
     def bin_spheres(self):
-        """Start a list build: reset the travel bound and bin every sphere into its cell."""
+        """Start a list build: record the build positions and bin every sphere into its cell."""
         self.nl.reset_needs()
-        self.travel[None] = 0.0
+        self.since_build[None] = 0
+        self.list_travel[None] = 0.0
         for c in range(self.nl.ncell):
             self.nl.cell_count[c] = 0
         for i in range(self.n_all):
@@ -404,11 +496,10 @@ class Engine:
         the flattening offsets; after the flattening (5) the pairs' shares; always the decision
         every member reads next."""
         if ti.static(kind == 1):
-            vmax2 = ti.cast(0.0, ti.f64)  # the members' speeds are stored in f64
-            for k in ti.static(range(self.team)):
-                vmax2 = ti.max(vmax2, self.vmax_member[k])
-            self.travel[None] += self.dt * ti.sqrt(vmax2)
-            self.rebuild_now[None] = 1 if self.travel[None] > self.half_skin else 0
+            wmax = self.wmax_member[0]
+            for k in ti.static(range(1, self.team)):
+                wmax = ti.max(wmax, self.wmax_member[k])
+            self.rebuild_now[None] = self.age_list(wmax)
         if ti.static(kind == 3):
             self.steps[None] += 1
         if ti.static(kind == 4):  # rows built: overflow, or each member's offset for flattening
@@ -470,12 +561,8 @@ class Engine:
         gen = ti.atomic_add(self.bar_gen[None], 0)
         for s in range(nsteps):
             if self.decision[None] == OK:
-                vmax2 = ti.cast(0.0, self.dtype)
-                for i in range(lo, hi):
-                    vmax2 = ti.max(vmax2, self.drift_flowing(i, s > 0, t))
-                for i in range(self.n_flow + wlo, self.n_flow + whi):
-                    vmax2 = ti.max(vmax2, self.drift_wall(i))
-                self.vmax_member[t] = ti.cast(vmax2, ti.f64)
+                self.wmax_member[t] = self.drift_range(lo, hi, self.n_flow + wlo,
+                                                       self.n_flow + whi, s > 0, t)
                 gen = self.barrier(gen, 1)
                 if self.decision[None] == OK and self.rebuild_now[None] != 0:
                     gen = self.member_rebuild(t, lo, hi, gen)
@@ -530,16 +617,17 @@ class Engine:
 
     # ------------------------------------------------------------------ parallel kernels (GPU)
     @ti.kernel
-    def _kick_drift_parallel(self, kick: ti.i32) -> ti.f64:
-        vmax2 = 0.0
+    def _kick_drift_parallel(self, kick: ti.i32) -> ti.i32:
+        """One drift of every sphere; returns 1 when the list must be rebuilt."""
+        w2 = 0.0
         for i in range(self.n_all):
-            v2 = 0.0
+            d2 = 0.0
             if i < self.n_flow:
-                v2 = ti.cast(self.drift_flowing(i, kick != 0, 0), ti.f64)
+                d2 = ti.cast(self.drift_flowing(i, kick != 0, 0), ti.f64)
             else:
-                v2 = ti.cast(self.drift_wall(i), ti.f64)
-            ti.atomic_max(vmax2, v2)
-        return vmax2
+                d2 = ti.cast(self.drift_wall(i), ti.f64)
+            ti.atomic_max(w2, d2)
+        return self.age_list(w2)
 
     @ti.kernel
     def _rebuild_parallel(self):
@@ -569,11 +657,10 @@ class Engine:
     def _advance_parallel(self, nsteps: int) -> int:
         done = 0
         for s in range(nsteps):
-            vmax2 = self._kick_drift_parallel(1 if s > 0 else 0)
+            expired = self._kick_drift_parallel(1 if s > 0 else 0)
             if self.status[None] != OK:
                 break
-            self.travel[None] += self.dt * float(np.sqrt(vmax2))
-            if self.travel[None] > self.half_skin:
+            if expired:
                 self._rebuild_parallel()
                 if self.status[None] != OK:
                     break
@@ -732,6 +819,35 @@ class Engine:
     def forces(self) -> np.ndarray:
         """Contact forces (n_flow, 3) of the last force evaluation."""
         return self._vectors(self.frc, self.n_flow)
+
+
+@ti.func
+def any_differ(a, b):
+    """Whether two vectors differ in any component (branch-free)."""
+    return (a[0] != b[0]) | (a[1] != b[1]) | (a[2] != b[2])
+
+
+@ti.func
+def is_zero(a):
+    """Whether every component of a vector is 0 (NaN is not)."""
+    return (a[0] == 0.0) & (a[1] == 0.0) & (a[2] == 0.0)
+
+
+def reference_shear(scene) -> "tuple[float, float, float]":
+    """(u0, y0, a) of the reference flow u_ref(y) = u0 + a (y - y0) along x that the neighbour
+    list's displacements are measured against: the straight line through the two walls' mean
+    heights and x-velocities (the rigid walls then do not age the list), or no flow where
+    there are not two walls or y is periodic.  Any (u0, y0, a) keeps the list correct; this
+    one keeps it valid longest in a shear cell."""
+    n_flow, wall = scene.n_flow, np.asarray(scene.wall_id)
+    if scene.periodic_y or len(wall) == 0 or not (np.any(wall == 0) and np.any(wall == 1)):
+        return 0.0, 0.0, 0.0
+    x, v = np.asarray(scene.x)[n_flow:], np.asarray(scene.v)[n_flow:]
+    y0, y1 = x[wall == 0, 1].mean(), x[wall == 1, 1].mean()
+    u0, u1 = v[wall == 0, 0].mean(), v[wall == 1, 0].mean()
+    if not y1 > y0:
+        return 0.0, 0.0, 0.0
+    return float(u0), float(y0), float((u1 - u0) / (y1 - y0))
 
 
 def _padded(a: np.ndarray, n: int, dtype) -> np.ndarray:
