@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from .params import Params
+from .params import Params, RunParams
 from .simulation import Simulation
 from .validate import collisions, total_energy
 
@@ -117,7 +117,7 @@ def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
     return np.array(sorted(idx, key=lambda i: cost[i]), dtype=int)
 
 
-def run_table(ks=STEPS_PER_CONTACT, precisions=("f64", "f32"), skins=(0.03, 0.05, 0.1),
+def run_table(ks=STEPS_PER_CONTACT, precisions=("f64", "f32"), skins=(0.01, 0.02, 0.05),
               transient: float = 10.0, average: float = 15.0, plot: str | None = None,
               log=print) -> list[dict]:
     """Measure every setting; print a markdown table; optionally save the speed-error plot."""
@@ -125,7 +125,7 @@ def run_table(ks=STEPS_PER_CONTACT, precisions=("f64", "f32"), skins=(0.03, 0.05
     for prec in precisions:
         for k in ks:
             row = {"k": k, "precision": prec}
-            row["s_per_time"] = paper_cell_speed(k, prec, 0.05)
+            row["s_per_time"] = paper_cell_speed(k, prec, RunParams().skin)
             row["collisions"] = collision_errors(k, prec)
             row["energy"] = energy_drift(k, prec)
             row.update(shear_observables(k, prec, transient, average))

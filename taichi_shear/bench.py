@@ -191,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--mode", default="auto", choices=("auto", "serial", "parallel"))
     ap.add_argument("--precision", default="f64", choices=("f64", "f32"))
-    ap.add_argument("--skin", type=float, default=0.05)
+    ap.add_argument("--skin", type=float, default=None,
+                    help="neighbour-list skin (d); default: run.skin's default")
     ap.add_argument("--lammps-dir", default=None, help="folder holding the peer's bench.sh")
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT measurement")
@@ -206,6 +207,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --accuracy: where to save the speed-error plot")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.skin is None:
+        from .params import RunParams
+
+        args.skin = RunParams().skin
     if args.jit_probe:
         return jit_probe(args)
     if args.accuracy:

@@ -8,8 +8,13 @@ One step (velocity Verlet; the dashpot sees the predicted velocity v_pred = v + 
 
 1. drift, every sphere:  v <- v + dt/2 a;  x <- x + dt v.
    Guards: NaN/inf, a sphere leaving the cell, a one-step move longer than skin/2.
-2. The list is rebuilt when the distance any sphere can have travelled since the last build,
-   bounded by the running sum of max_i |v_i| dt, exceeds skin/2 (conservative: never late).
+   A quiet sphere (no force, no acceleration, inside the cell, off the flat walls: most of
+   them, most of the time) only moves; its test is one branch and its only store is x.
+2. The list is rebuilt when a pair outside it could have closed in to contact: the bound
+   (``age_list``) sums dt max_i |v_i - u_ref(y_i)| over the drifts since the build, with u_ref
+   the straight shear profile between the walls (``reference_shear``), and allows for what
+   u_ref itself does to a pair.  Rigid walls then do not age the list, and in a shear cell it
+   lasts ~4x longer than with max_i |v_i| (conservative: never late).
 3. forces, every flowing sphere: F(x, v_pred) with v_pred = v + dt/2 a_old;
    guard: an overlap beyond ``max_overlap``.
 4. kick, every flowing sphere: a <- F/m;  v <- v + dt/2 a.  Within a launch this kick is fused
@@ -73,6 +78,7 @@ MODES = ("serial", "parallel")
 # only the first works: Taichi's CPU runtime ran two 1-iteration blocks on one thread, two
 # 512-iteration blocks on two.
 TEAM_SLOT = 512
+QUIET_PATH = True  # False: every sphere's drift takes the full update (a reference for tests)
 SPIN_LIMIT = 1 << 27  # barrier spins (~3 s) before a member concludes the team is not concurrent
 
 
@@ -105,6 +111,7 @@ class Engine:
         if team < 1 or (team > 1 and mode != "serial"):
             raise ValueError(f"team={team}: at least 1, and more only in serial mode")
         self.team = int(team)
+        self.quiet_path = QUIET_PATH
         self.scene = scene
         self.mode = mode
         self.n_flow = scene.n_flow
@@ -296,9 +303,12 @@ class Engine:
         x = self.x[i] + self.dt * v
         quiet = (is_zero(f) & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
                  & (v.norm_sqr() * self.dt * self.dt <= self.half_skin * self.half_skin))
-        if quiet:
-            self.x[i] = x
-        else:
+        if ti.static(self.quiet_path):
+            if quiet:
+                self.x[i] = x
+            else:
+                x, v = self.drift_busy(i, kick, t, v, a, f)
+        else:  # every sphere by the full update (QUIET_PATH off: the tests' reference)
             x, v = self.drift_busy(i, kick, t, v, a, f)
         return self.flow_deviation2(x, v)
 

@@ -4,8 +4,9 @@ Every flowing sphere i keeps the list of all spheres j (flowing or wall) whose c
 than ``r_list = 1 + skin`` when the list was built ("full" list: each flowing pair appears in both
 rows, so every sphere sums its own force with no atomics and a fixed order).  Rows are kept sorted
 by j, so the summation order, hence the trajectory, does not depend on how the binning was
-scheduled (serial CPU, threads or GPU).  The list stays valid while no sphere has moved more than
-skin/2 since the build; the stepper checks that every step and rebuilds when needed.
+scheduled (serial CPU, threads or GPU).  The list stays valid while no pair outside it can have
+closed in by the skin; the stepper bounds that every step (``Engine.age_list``) and rebuilds
+when needed.
 
 Binning is a counting sort: spheres are counted per cell, the counts prefix-summed into cell
 starts, and the sphere indices scattered into one array ordered by cell, so the members of the

@@ -213,7 +213,7 @@ class RunParams:
     steps: int = spec(20000, int, lo=0, hi=10**12, doc="time steps to run")
     dt: float = spec(0.0, float, lo=0.0, unit="d/V", doc="time step; 0: t_c / steps_per_contact")
     steps_per_contact: float = spec(30.0, float, lo=1.0, doc="t_c / dt when dt = 0")
-    skin: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
+    skin: float = spec(0.02, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                        doc="neighbour-list skin")
     precision: str = spec("f64", str, choices=("f64", "f32"), doc="floating-point precision")
     arch: str = spec("cpu", str, choices=("cpu", "gpu", "cuda", "vulkan"), doc="Taichi backend")

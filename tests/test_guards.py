@@ -81,11 +81,11 @@ def test_overlap_bound_is_a_parameter(tmp_path):
 
 def test_neighbour_list_overflow_is_handled_and_exact(tmp_path):
     """Capacities far too small: the run grows them and gives the same trajectory bit for bit
-    as a run that never overflowed."""
-    ref = shear_sim(tmp_path / "ref")
+    as a run that never overflowed (a skin of 0.1, so the first rows hold several pairs)."""
+    ref = shear_sim(tmp_path / "ref", skin=0.1)
     ref.params.run.steps_per_launch = 50
     ref.run(400)
-    small = shear_sim(tmp_path / "small")
+    small = shear_sim(tmp_path / "small", skin=0.1)
     small.params.run.steps_per_launch = 50
     # rebuild the engine with a tiny row capacity, then restart from the same initial state
     small.row_capacity = 1
@@ -105,8 +105,9 @@ def test_neighbour_list_overflow_is_handled_and_exact(tmp_path):
 
 def test_overflow_during_run_is_handled(tmp_path):
     scene = {"kind": "box", "n": 300, "phi": 0.45, "seed": 1, "temperature": 1.0}
-    sim = make_sim(scene, {"e": 0.9}, out=str(tmp_path))
-    ref = make_sim(scene, {"e": 0.9}, out=str(tmp_path / "ref"))
+    run = {"skin": 0.1}  # the first build's rows are not empty
+    sim = make_sim(scene, {"e": 0.9}, run, out=str(tmp_path))
+    ref = make_sim(scene, {"e": 0.9}, run, out=str(tmp_path / "ref"))
     # squeeze the row capacity to just what the first build needed: a later build overflows
     need_row = int(sim.engine.nl.need_row[None])
     sim.row_capacity = need_row

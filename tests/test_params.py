@@ -19,7 +19,7 @@ BAD = [
     ({"scene": {"n": 3132.0}}, "scene.n", "integer"),
     ({"scene": {"kind": "couette"}}, "scene.kind", "one of"),
     ({"scene": {"h": 0.5}}, "scene.h", "[1, inf)"),
-    ({"scene": {"lx": 2.0}}, "scene.lx", ">= 3.15"),
+    ({"scene": {"lx": 2.0}}, "scene.lx", ">= 3.06"),
     ({"scene": {"kind": "box", "n": 5, "phi": 0.3}}, "scene.n", "3 neighbour-list radii"),
     ({"scene": {"flat_walls": "yes"}}, "scene.flat_walls", "boolean"),
     ({"run": {"steps_per_contact": 4.0}}, "run.steps_per_contact", "stability bound"),
