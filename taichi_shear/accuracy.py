@@ -2,7 +2,8 @@
 
 For each time step t_c/k (k in STEPS_PER_CONTACT) and precision, it measures
 
-* the wall-clock seconds per unit of simulated time (d/V) of the paper's cell;
+* the wall-clock seconds per unit of simulated time (d/V) of the paper's cell (the settings of
+  one precision side by side, their timed runs interleaved);
 * (a) the restitution and contact time of binary collisions (pair and wall, e = 0.7, every phase);
 * (b) the largest relative energy error of an elastic dense box over a fixed simulated time;
 * (c) the steady mean temperature and the wall stress ratio s/p of a sheared cell, with their
@@ -36,19 +37,28 @@ def _params(scene: dict, contact: dict, run: dict) -> Params:
                              "run": {"progress": False, **run}}).validate()
 
 
-def paper_cell_speed(k: float, precision: str, skin: float, sim_time: float = 0.25) -> float:
-    """Wall-clock seconds per d/V of the paper's cell (after a short untimed start)."""
-    p = _params({"n": 3132, "psi": "pi/5", "init": "linear", "init_fluct": 0.1, "seed": 1},
-                {"e": 0.7}, {"steps_per_contact": k, "precision": precision, "skin": skin})
-    sim = Simulation(p)
-    steps = max(1, int(round(sim_time / sim.dt)))
-    sim.run(min(steps, 2000))
-    rates = []
-    for _ in range(3):
-        t0 = time.perf_counter()
+def paper_cell_speeds(settings, precision: str, sim_time: float = 0.25,
+                      repeats: int = 5) -> list[float]:
+    """Wall-clock seconds per d/V of the paper's cell for each (steps per contact, skin) of
+    ``settings``, all at one precision.  The cells live side by side and their timed runs are
+    interleaved (each repeat runs every setting once), so a drift of the machine's speed hits
+    them alike; the median of the repeats is reported.  Each starts from the linear profile
+    with noise and runs ~0.25 d/V untimed first."""
+    sims = []
+    for k, skin in settings:
+        p = _params({"n": 3132, "psi": "pi/5", "init": "linear", "init_fluct": 0.1, "seed": 1},
+                    {"e": 0.7}, {"steps_per_contact": k, "precision": precision, "skin": skin})
+        sim = Simulation(p)
+        steps = max(1, int(round(sim_time / sim.dt)))
         sim.run(steps)
-        rates.append((time.perf_counter() - t0) / (steps * sim.dt))
-    return statistics.median(rates)
+        sims.append((sim, steps))
+    rates = [[] for _ in sims]
+    for _ in range(repeats):
+        for r, (sim, steps) in zip(rates, sims):
+            t0 = time.perf_counter()
+            sim.run(steps)
+            r.append((time.perf_counter() - t0) / (steps * sim.dt))
+    return [statistics.median(r) for r in rates]
 
 
 def energy_drift(k: float, precision: str, sim_time: float = 0.5) -> float:
@@ -123,9 +133,10 @@ def run_table(ks=STEPS_PER_CONTACT, precisions=("f64", "f32"), skins=(0.01, 0.02
     """Measure every setting; print a markdown table; optionally save the speed-error plot."""
     rows = []
     for prec in precisions:
-        for k in ks:
+        speeds = paper_cell_speeds([(k, RunParams().skin) for k in ks], prec)
+        for k, speed in zip(ks, speeds):
             row = {"k": k, "precision": prec}
-            row["s_per_time"] = paper_cell_speed(k, prec, RunParams().skin)
+            row["s_per_time"] = speed
             row["collisions"] = collision_errors(k, prec)
             row["energy"] = energy_drift(k, prec)
             row.update(shear_observables(k, prec, transient, average))
@@ -141,7 +152,8 @@ def run_table(ks=STEPS_PER_CONTACT, precisions=("f64", "f32"), skins=(0.01, 0.02
             noise = 2.0 * np.hypot(r[key + "_err"], ref[key + "_err"])
             r[key + "_dev"] = diff / ref[key]
             r[key + "_significant"] = bool(abs(diff) > noise) and r is not ref
-    skin_rows = [{"skin": sk, "s_per_time": paper_cell_speed(30, "f64", sk)} for sk in skins]
+    skin_rows = [{"skin": sk, "s_per_time": t}
+                 for sk, t in zip(skins, paper_cell_speeds([(30, sk) for sk in skins], "f64"))]
     log("")
     log("| dt | precision | s per d/V (paper cell) | e error pair: mean / worst | e error wall: "
         "mean / worst | t_c error (steps) | energy drift (elastic box) | T vs finest | "
