@@ -7,23 +7,15 @@ import argparse
 import json
 import math
 import os
-import re
 import sys
 import time
 
 import numpy as np
 
+from .angles import angle_arg
 from .boundary import BC_KINDS
 from .bvp import solve, sweep_e
 from .closures import G0_KINDS
-
-
-def parse_angle(text: str) -> float:
-    m = re.fullmatch(r"\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*", text.lower())
-    if m:
-        num = float(m.group(1)) if m.group(1) not in ("", ".") else 1.0
-        return num * math.pi / (float(m.group(2)) if m.group(2) else 1.0)
-    return float(text)
 
 
 def write_result(base: str, r, header: dict) -> None:
@@ -49,7 +41,7 @@ def summary(r) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ekt", description=__doc__)
     ap.add_argument("--e", type=float, default=0.7, help="restitution, (0, 1)")
-    ap.add_argument("--psi", type=parse_angle, default=math.pi / 5, help="bumpiness (rad or pi/5)")
+    ap.add_argument("--psi", type=angle_arg, default=math.pi / 5, help="bumpiness (rad or pi/5)")
     ap.add_argument("--nu", type=float, default=0.45, help="mean volume fraction")
     ap.add_argument("--H", type=float, default=18.0, help="gap (d)")
     ap.add_argument("--bc", default="corrected", choices=BC_KINDS)

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
+
+from ekt.angles import pi_fraction
 
 from . import contact as C
 
@@ -52,7 +53,6 @@ def _fmt(x) -> str:
     return f"{x:g}" if isinstance(x, float) else str(x)
 
 
-_PI_FRACTION = re.compile(r"^\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$")
 
 
 def parse_angle(value: Any, name: str) -> float:
@@ -62,11 +62,9 @@ def parse_angle(value: Any, name: str) -> float:
     if isinstance(value, (int, float)):
         return float(value)
     if isinstance(value, str):
-        m = _PI_FRACTION.match(value.lower())
-        if m:
-            num = float(m.group(1)) if m.group(1) not in ("", ".") else 1.0
-            den = float(m.group(2)) if m.group(2) else 1.0
-            return num * math.pi / den
+        angle = pi_fraction(value)
+        if angle is not None:
+            return angle
         try:
             return float(value)
         except ValueError:
