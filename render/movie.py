@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import glob
 import os
+import threading
 
 import numpy as np
 
@@ -57,15 +58,40 @@ class LiveViewer:
         self.view, self.coloring = view, coloring
         self.latest = os.path.join(out, "latest.png")
         self.movie = MovieWriter(os.path.join(out, f"movie_{view}.mp4"), fps)
+        self._png: "threading.Thread | None" = None
+        self._png_error: "BaseException | None" = None
         sim.attach(every, self)
 
     def __call__(self, sim) -> None:
         img = self.renderer.frame(sim.engine.positions(), sim.engine.velocities(), self.view,
                                   self.coloring)
-        self.movie.append(img)
-        write_png_atomic(self.latest, img)
+        self.movie.append(img)  # ffmpeg encodes in its own process
+        self._write_latest(img)
+
+    def _write_latest(self, img: np.ndarray) -> None:
+        """latest.png is encoded in a background thread (~40 ms a 1280x720 frame here, while
+        the run goes on; PIL's encoder releases the GIL); an error surfaces at the next frame
+        or at close()."""
+        self._wait_png()
+        self._png = threading.Thread(target=self._png_job, args=(img,), daemon=True)
+        self._png.start()
+
+    def _png_job(self, img: np.ndarray) -> None:
+        try:
+            write_png_atomic(self.latest, img)
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            self._png_error = exc
+
+    def _wait_png(self) -> None:
+        if self._png is not None:
+            self._png.join()
+            self._png = None
+        if self._png_error is not None:
+            exc, self._png_error = self._png_error, None
+            raise exc
 
     def close(self) -> None:
+        self._wait_png()
         self.movie.close()
 
 

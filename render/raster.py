@@ -33,7 +33,9 @@ class Raster:
         if serial is None:
             serial = ti.lang.impl.current_cfg().arch in (ti.x64, ti.arm64)
         self.serial = bool(serial)
-        self.rgb = ti.Vector.field(3, ti.f32, (self.width, self.height))
+        # the image as it is returned: rows top to bottom, 8-bit channels (no conversion pass
+        # in NumPy)
+        self.rgb = ti.field(ti.u8, (self.height, self.width, 3))
         self.key = ti.field(ti.i64, (self.width, self.height))  # depth bits << 32 | sphere
         self.center = ti.Vector.field(3, ti.f32, self.capacity)  # camera space
         self.color = ti.Vector.field(3, ti.f32, self.capacity)
@@ -86,6 +88,9 @@ class Raster:
             visible, x0, x1, y0, y1, sx, sy, k = self.covered(s, perspective != 0, focal, scale)
             if visible:
                 r = self.radius[s]
+                # the sphere's nearest depth: a pixel already nearer than that is not its
+                front = ti.max(ti.cast(self.center[s][2] - r, ti.f32), ti.f32(0.0))
+                front_bits = ti.cast(ti.bit_cast(front, ti.i32), ti.i64)
                 for py in range(y0, y1 + 1):
                     # the disk's chord on this row: only the pixels it covers are visited
                     dy = (sy - (py + 0.5)) / k
@@ -95,10 +100,18 @@ class Raster:
                         a = ti.max(x0, ti.cast(ti.ceil(sx - half - 0.5), ti.i32))
                         b = ti.min(x1, ti.cast(ti.floor(sx + half - 0.5), ti.i32))
                         for px in range(a, b + 1):
-                            self.splat(s, px, py, sx, sy, k)
+                            self.splat(s, px, py, sx, sy, k, front_bits)
 
     @ti.func
-    def splat(self, s, px, py, sx, sy, k):
+    def splat(self, s, px, py, sx, sy, k, front_bits):
+        """Depth-test sphere s at pixel (px, py), unless the pixel already holds a surface
+        nearer than the sphere's front (exact: keys only decrease, so a stale read can only
+        fail to skip; the spheres come front to back, so most hidden pixels are skipped)."""
+        if (self.key[px, py] >> 32) >= front_bits:
+            self.splat_surface(s, px, py, sx, sy, k)
+
+    @ti.func
+    def splat_surface(self, s, px, py, sx, sy, k):
         hit, z, _nrm = self.surface(s, px, py, sx, sy, k)
         if hit:
             zf = ti.max(z, ti.f32(0.0))  # f32 (default_fp may be f64)
@@ -122,7 +135,9 @@ class Raster:
                 _hit, _z, nrm = self.surface(s, px, py, sx, sy, k)
                 lam = ti.max(0.0, -nrm.dot(self.light[None]))
                 c = self.color[s] * ti.cast(AMBIENT + (1.0 - AMBIENT) * lam, ti.f32)
-            self.rgb[px, py] = c
+            for ch in ti.static(range(3)):
+                level = ti.min(ti.max(c[ch], 0.0), 1.0) * 255.0 + 0.5
+                self.rgb[py, px, ch] = ti.cast(level, ti.u8)
 
     def draw(self, centers_cam: np.ndarray, colors: np.ndarray, radii: np.ndarray,
              perspective: bool, focal: float, scale: float,
@@ -137,6 +152,11 @@ class Raster:
             raise ValueError(f"{n} spheres exceed the renderer's capacity {self.capacity}")
         self.clear()
         if n:
+            # front to back, so that hidden pixels are mostly rejected before their depth is
+            # computed (the image does not depend on the order but for exact depth ties)
+            order = np.argsort(np.asarray(centers_cam)[:, 2], kind="stable")
+            centers_cam, colors = np.asarray(centers_cam)[order], np.asarray(colors)[order]
+            radii = np.broadcast_to(np.asarray(radii, float), (n,))[order]
             pad = np.zeros((self.capacity, 3), np.float32)
             pad[:n] = centers_cam
             self.center.from_numpy(pad)
@@ -150,5 +170,4 @@ class Raster:
             self.depth_pass(n, int(perspective), float(focal), float(scale))
         self.color_pass(int(perspective), float(focal), float(scale),
                         *[float(c) for c in background])
-        img = self.rgb.to_numpy()  # (width, height, 3)
-        return (np.clip(np.transpose(img, (1, 0, 2)), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        return self.rgb.to_numpy()
