@@ -148,7 +148,6 @@ class Engine:
         self.wall_of = ti.field(ti.i32, max(1, scene.n_wall))
         if scene.n_wall:
             self.wall_of.from_numpy(np.asarray(scene.wall_id, dtype=np.int32))
-        # the neighbour list's build positions (unwrapped along with the spheres) and age
         # the neighbour list's age: drifts since its build, and the sum over those drifts of
         # dt max_i |v_i - u_ref(y_i)| (d), the bound of age_list
         self.since_build = ti.field(ti.i32, ())
@@ -380,8 +379,8 @@ class Engine:
     @ti.func
     def drift_range(self, lo, hi, wlo, whi, kick, t):
         """Drift of flowing spheres lo..hi-1 and wall spheres wlo..whi-1 by one thread (the serial
-        mode; ``kick`` a constant, so each case compiles without the other's loads).  Returns
-        the largest |v - u_ref(y)|^2 (V^2, f64) for :meth:`age_list`."""
+        mode; ``kick``: close the previous step first).  Returns the largest |v - u_ref(y)|^2
+        (V^2, f64) for :meth:`age_list`."""
         w2 = ti.cast(0.0, self.dtype)
         for i in range(lo, hi):
             w2 = ti.max(w2, self.drift_flowing(i, kick, t))
@@ -458,7 +457,7 @@ class Engine:
 
     @ti.func
     def bin_spheres(self):
-        """Start a list build: record the build positions and bin every sphere into its cell."""
+        """Start a list build: reset the list's age and bin every sphere into its cell."""
         self.nl.reset_needs()
         self.since_build[None] = 0
         self.list_travel[None] = 0.0
