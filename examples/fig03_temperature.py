@@ -5,6 +5,8 @@ at psi = pi/5, on log-log axes, with Haff's slope -2 drawn for the smallest e.
     python examples/fig03_temperature.py             # the paper's cell and its 7 values of e
     python examples/fig03_temperature.py --results results/paper   # the sweep's series, and
                                                      # one new run at e = 0.2 (not in the sweep)
+    python examples/fig03_temperature.py --results results/paper --steps 20000000
+                                                     # e = 0.2 as long as the sweep's long runs
 
 With --results the curves of e >= 0.5 are the sweep's time series (the fixed 2450 d/V runs
 where there are any, else the runs until steady), so they reach 10x further than 2M steps.
@@ -63,8 +65,14 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None)
     ap.add_argument("--results", default=None, help="a paper sweep's results folder")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="steps of the runs made here (default: 2 million, 20,000 with --quick)")
     args = ap.parse_args(argv)
-    cfg = QUICK if args.quick else FULL
+    cfg = dict(QUICK if args.quick else FULL)
+    if args.steps is not None:
+        if args.steps < cfg["every"]:
+            ap.error(f"--steps = {args.steps} must be at least {cfg['every']} (one sample)")
+        cfg["steps"] = args.steps
     out = args.out or os.path.join("results", "fig03" + ("_quick" if args.quick else ""))
     os.makedirs(out, exist_ok=True)
     curves = {} if args.results is None else sweep_curves(args.results)
