@@ -19,7 +19,7 @@ import common as C  # noqa: E402
 
 E_VALUES = ("0.50", "0.70", "0.92")
 CASES = [f"psi3_e{e}" for e in E_VALUES]
-LONG = {"psi3_e0.50": "psi3_e0.50_long", "psi3_e0.70": "psi3_e0.70_long"}  # 2450 d/V runs
+LONG = {f"psi3_e{e}": f"psi3_e{e}_long" for e in E_VALUES}  # 2450 d/V runs
 FIGURES = (("fig15.png", "nu", r"$\nu$", "linear"), ("fig16.png", "u", "u / V", "linear"),
            ("fig17.png", "T", "T / V$^2$", "log"))
 
