@@ -21,7 +21,7 @@ import common as C  # noqa: E402
 E_VALUES = ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")
 GROUPS = (("psi5", "corrected", False, "o"), ("psi3", "neutral", True, "s"))
 LONG = [f"psi5_e{e}_long" for e in ("0.50", "0.60", "0.70", "0.80", "0.92", "0.98")]  # fixed 2450 d/V runs
-LONG3 = [f"psi3_e{e}_long" for e in ("0.50", "0.70", "0.92", "0.98")]
+LONG3 = [f"psi3_e{e}_long" for e in E_VALUES]  # fixed 2450 d/V runs
 
 
 def main(argv=None) -> int:

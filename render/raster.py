@@ -26,8 +26,12 @@ EMPTY = 2**63 - 1
 class Raster:
     """Image and depth fields of width x height pixels for up to ``capacity`` spheres."""
 
-    def __init__(self, width: int, height: int, capacity: int, serial: "bool | None" = None):
+    def __init__(self, width: int, height: int, capacity: int, serial: "bool | None" = None,
+                 skip_hidden: bool = True):
+        """skip_hidden=False computes every covered pixel's depth (the tests' reference for
+        the skip, which must not change the image)."""
         self.width, self.height, self.capacity = int(width), int(height), int(capacity)
+        self.skip_hidden = bool(skip_hidden)
         # on a CPU one serialized pass with a plain compare beats atomics (a CAS loop per
         # pixel on x86) and a parallel loop's launch; on a GPU the parallel atomic version runs
         if serial is None:
@@ -107,7 +111,10 @@ class Raster:
         """Depth-test sphere s at pixel (px, py), unless the pixel already holds a surface
         nearer than the sphere's front (exact: keys only decrease, so a stale read can only
         fail to skip; the spheres come front to back, so most hidden pixels are skipped)."""
-        if (self.key[px, py] >> 32) >= front_bits:
+        if ti.static(self.skip_hidden):
+            if (self.key[px, py] >> 32) >= front_bits:
+                self.splat_surface(s, px, py, sx, sy, k)
+        else:
             self.splat_surface(s, px, py, sx, sy, k)
 
     @ti.func

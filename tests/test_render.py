@@ -125,3 +125,25 @@ def test_profile_and_history_plots(tmp_path):
     plot_temperature_history(str(tmp_path / "t.png"), t, 1 / (1 + t) ** 2, haff=True)
     for name in ("p.png", "t.png"):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+@pytest.mark.parametrize("perspective", [False, True])
+def test_skipping_hidden_pixels_changes_no_pixel(perspective):
+    """400 spheres heaped in depth (most pixels covered 5-10 times, many spheres overlapping):
+    the image with the hidden-pixel skip equals the one that computes every covered pixel's
+    depth, in both projections."""
+    backend.init("cpu", "f64", 1)
+    from render.raster import Raster
+
+    rng = np.random.default_rng(7)
+    n = 400
+    centers = np.column_stack([rng.uniform(-4, 4, n), rng.uniform(-3, 3, n),
+                               rng.uniform(6, 14, n)])
+    colors = rng.uniform(0.2, 1.0, (n, 3))
+    radii = rng.uniform(0.3, 0.8, n)
+    imgs = []
+    for skip in (True, False):
+        r = Raster(160, 120, n, skip_hidden=skip)
+        imgs.append(r.draw(centers, colors, radii, perspective, 150.0, 20.0))
+    assert (imgs[0] != 255).any(axis=2).mean() > 0.5  # mostly covered
+    assert np.array_equal(imgs[0], imgs[1])
