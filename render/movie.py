@@ -58,8 +58,8 @@ class LiveViewer:
         self.view, self.coloring = view, coloring
         self.latest = os.path.join(out, "latest.png")
         self.movie = MovieWriter(os.path.join(out, f"movie_{view}.mp4"), fps)
-        self._png: "threading.Thread | None" = None
-        self._png_error: "BaseException | None" = None
+        self._png: threading.Thread | None = None
+        self._png_error: BaseException | None = None
         sim.attach(every, self)
 
     def __call__(self, sim) -> None:
