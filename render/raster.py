@@ -3,8 +3,10 @@
 Each sphere is splatted as the disk it projects to, with the depth test done by one atomic
 minimum per covered pixel on a 64-bit key (the f32 surface depth in the high bits, the sphere
 index in the low bits: non-negative floats order like their bit patterns), then every pixel is
-shaded from the sphere that won it.  The result does not depend on the order the spheres are
-drawn in (ties go to the lower index), on any backend.  Shading is Lambert's law with an
+shaded from the sphere that won it.  The spheres are drawn front to back (by centre depth),
+and a pixel already nearer than a sphere's front (its centre depth minus its radius, below any
+depth it can write) is skipped; the result does not depend on the order they are given in
+(exact depth ties go to the nearer centre, then the lower index), on any backend.  Shading is Lambert's law with an
 ambient term, from the analytic sphere normal.  Orthographic and perspective cameras; camera
 space has x to the right, y up and z (depth) away from the eye.  Units: positions and radii
 in d, image sizes in pixels.
