@@ -49,7 +49,6 @@ sums each sphere's force as (its member-0 buffer) + (member 1's) + ..., a fixed 
 fixed T: bit-identical run to run for the same T, equal to one thread to rounding.
 """
 
-
 import numpy as np
 import taichi as ti
 
@@ -253,12 +252,16 @@ class Engine:
 
     @ti.func
     def force_sum(self, i):
-        """Sphere i's summed force: member 0's buffer, then the other members' in order."""
+        """(sphere i's summed force: member 0's buffer, then the other members' in order;
+        whether every buffer is empty: a sum of 0 from buffers that cancel is not)."""
         f = self.frc[i]
+        empty = is_zero(f)
         if ti.static(self.team > 1):
             for k in ti.static(range(self.team - 1)):
-                f += self.frc_extra[k, i]
-        return f
+                fk = self.frc_extra[k, i]
+                f += fk
+                empty = empty & is_zero(fk)
+        return f, empty
 
     @ti.func
     def clear_extra_forces(self, i):
@@ -271,7 +274,7 @@ class Engine:
     @ti.func
     def total_force(self, i):
         """Sphere i's summed force, emptying the other members' buffers for the next step."""
-        f = self.force_sum(i)
+        f, _ = self.force_sum(i)
         self.clear_extra_forces(i)
         return f
 
@@ -298,9 +301,10 @@ class Engine:
         Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
         and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
         the full update gives it), tested with one branch; the rest take :meth:`drift_busy`."""
-        v, a, f = self.v[i], self.acc[i], self.force_sum(i)
+        v, a = self.v[i], self.acc[i]
+        f, empty = self.force_sum(i)
         x = self.x[i] + self.dt * v
-        quiet = (is_zero(f) & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
+        quiet = (empty & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
                  & (v.norm_sqr() * self.dt * self.dt <= self.half_skin * self.half_skin))
         if ti.static(self.quiet_path):
             if quiet:
