@@ -12,7 +12,9 @@ import os
 import sys
 import time
 
-from .params import ParameterError, Params, apply_overrides, describe, field_index, load_toml
+from .io import StateFileError
+from .params import (RESUME_SAFE, ParameterError, Params, apply_overrides, describe,
+                     field_index, load_toml, trajectory_diff)
 
 
 def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
@@ -29,14 +31,33 @@ def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def params_from_args(args: argparse.Namespace) -> Params:
-    if getattr(args, "resume", None):
-        from .runner import resume_params
-
-        p = resume_params(args.resume)
-    else:
-        p = load_toml(args.scene_file) if args.scene_file else Params()
+    """Validated parameters of a run: the scene file (or the checkpoint's, with --resume) with
+    the flags applied.  A resumed run may change only what RESUME_SAFE lists."""
     overrides = {k[2:]: v for k, v in vars(args).items() if k.startswith("p_") and v is not None}
-    return apply_overrides(p, overrides).validate()
+    if not getattr(args, "resume", None):
+        p = load_toml(args.scene_file) if args.scene_file else Params()
+        return apply_overrides(p, overrides).validate()
+    from .io import read_state
+    from .runner import CHECKPOINT
+
+    if args.scene_file:
+        raise ParameterError(f"a scene file ({args.scene_file}) cannot be given with --resume: "
+                             f"a resumed run keeps its checkpoint's parameters")
+    _, meta = read_state(os.path.join(args.resume, CHECKPOINT), meta_only=True)
+    if not isinstance(meta.get("params"), dict):
+        raise ParameterError(f"{os.path.join(args.resume, CHECKPOINT)}: no parameters in its "
+                             f"meta entry: not a taichi-shear checkpoint")
+    p = Params.from_dict(meta["params"])
+    p.run.out = args.resume
+    p = apply_overrides(p, overrides).validate()
+    diff = trajectory_diff(meta["params"], p)
+    if diff:
+        name, old, new = diff[0]
+        raise ParameterError(
+            f"--resume continues a run, it does not change its physics: {name} = {new!r} "
+            f"differs from the checkpoint's {old!r}; a resumed run may change only "
+            f"{', '.join(sorted(RESUME_SAFE))}")
+    return p
 
 
 def cmd_run(argv: list[str]) -> int:
@@ -44,7 +65,7 @@ def cmd_run(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     try:
         p = params_from_args(args)
-    except (ParameterError, OSError) as exc:
+    except (ParameterError, StateFileError, OSError) as exc:
         print(f"taichi-shear: error: {exc}", file=sys.stderr)
         return 2
     from .runner import CHECKPOINT, run_job

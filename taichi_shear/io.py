@@ -21,14 +21,24 @@ from contextlib import contextmanager
 import numpy as np
 
 
+TMP_PREFIX = ".tmp-"
+"""Prefix of the temporary files of :func:`atomic_open` (a killed writer may leave one)."""
+
+
+class StateFileError(ValueError):
+    """A state file (checkpoint, final state) is missing, truncated, foreign or inconsistent."""
+
+
 @contextmanager
-def atomic_open(path: str, mode: str = "w"):
-    """Open a temporary file beside ``path``; on success it replaces ``path`` in one step."""
+def atomic_open(path: str, mode: str = "w", newline: str | None = None):
+    """Open a temporary file beside ``path``; on success it replaces ``path`` in one step.
+    The file gets the permissions the umask gives a new file (mkstemp alone gives 0600)."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.basename(path))
     try:
-        with os.fdopen(fd, mode) as fh:
+        os.fchmod(fd, 0o666 & ~_umask())
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"newline": newline})) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
@@ -37,6 +47,41 @@ def atomic_open(path: str, mode: str = "w"):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def remove_stale_temporaries(folder: str) -> list[str]:
+    """Delete the temporary files a killed writer left in ``folder`` (and snapshots/); returns
+    their names.  Call it only where no other process is writing (a run's own folder)."""
+    gone = []
+    for sub in (folder, os.path.join(folder, "snapshots")):
+        if not os.path.isdir(sub):
+            continue
+        for name in os.listdir(sub):
+            if name.startswith(TMP_PREFIX):
+                os.unlink(os.path.join(sub, name))
+                gone.append(name)
+    return gone
+
+
+def check_writable_folder(path: str, what: str) -> None:
+    """Create ``path`` if needed and check a file can be written there, before any work;
+    raise OSError naming ``what`` (the parameter) otherwise."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise NotADirectoryError(f"{what} = {path!r} is a file, not a folder")
+    try:
+        os.makedirs(path, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=TMP_PREFIX, suffix="probe")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise PermissionError(f"{what} = {path!r} cannot be written: {exc.strerror or exc}") \
+            from exc
 
 
 def write_json(path: str, data: dict) -> None:
@@ -61,11 +106,26 @@ def write_state(path: str, state: dict, meta: dict) -> None:
         np.savez(fh, meta=json.dumps(meta, default=_jsonable), **state)
 
 
-def read_state(path: str) -> tuple[dict, dict]:
-    """Inverse of :func:`write_state`: (state arrays, meta dict)."""
-    with np.load(path, allow_pickle=False) as z:
-        state = {k: z[k] for k in z.files if k != "meta"}
-        meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+def read_state(path: str, meta_only: bool = False) -> tuple[dict, dict]:
+    """Inverse of :func:`write_state`: (state arrays, meta dict); with ``meta_only`` the arrays
+    are not read ({}).  A missing, truncated or foreign file raises :class:`StateFileError`."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise StateFileError(f"{path}: not a taichi-shear state file (.npz)")
+            state = {} if meta_only else {k: z[k] for k in z.files if k != "meta"}
+            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+    except StateFileError:
+        raise
+    except FileNotFoundError as exc:
+        raise StateFileError(f"{path}: no such file") from exc
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise StateFileError(f"{path}: not a readable taichi-shear state file (truncated or "
+                             f"foreign: {type(exc).__name__}: {exc})") from exc
+    if not isinstance(meta, dict):
+        raise StateFileError(f"{path}: its meta entry is not a JSON object")
     return state, meta
 
 

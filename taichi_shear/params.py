@@ -377,6 +377,41 @@ class Params:
         return p
 
 
+RESUME_SAFE = frozenset({
+    "run.steps", "run.average_steps", "run.threads", "run.steps_per_launch", "run.progress",
+    "run.out", "run.checkpoint_every", "run.snapshot_every", "run.live", "run.movie_every",
+    "run.movie_view", "run.movie_color", "run.movie_width", "run.movie_height",
+})
+"""Parameters a resumed run (or a sweep case with a folder) may change: how long it runs, how
+often it writes, the live viewer and the thread count.  Every other parameter defines the
+trajectory or the measurements' layout and must equal the checkpoint's."""
+
+
+def trajectory_diff(old: dict, new: Params) -> list[tuple[str, Any, Any]]:
+    """(name, old value, new value) of every parameter outside :data:`RESUME_SAFE` in which the
+    validated ``new`` differs from ``old`` (a :meth:`Params.to_dict` of a saved run)."""
+    ref = Params.from_dict(old).validate().to_dict()
+    now = new.to_dict()
+    diff = []
+    for sec, values in now.items():
+        for key, value in values.items():
+            name = f"{sec}.{key}"
+            if name not in RESUME_SAFE and ref[sec].get(key) != value:
+                diff.append((name, ref[sec].get(key), value))
+    return diff
+
+
+def trajectory_hash(p: Params) -> str:
+    """A short hash of the parameters outside :data:`RESUME_SAFE` (a sweep's index records it)."""
+    import hashlib
+    import json
+
+    d = p.to_dict()
+    kept = {f"{s}.{k}": v for s, vals in d.items() for k, v in vals.items()
+            if f"{s}.{k}" not in RESUME_SAFE}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def load_toml(path: str) -> Params:
     """Read a scene file (TOML) into unvalidated Params (call validate())."""
     with open(path, "rb") as fh:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 
 from . import io
 from .observers import Measurements
@@ -93,16 +94,21 @@ class Job:
         def ask_stop(signum, frame):
             self.sim.stop_requested = signal.Signals(signum).name
 
-        for sig in previous:
-            signal.signal(sig, ask_stop)
+        # signal handlers can only be set in the main thread; a sweep's Dask task runs in a
+        # worker thread and stops the run through sim.stop_requested instead
+        handlers = threading.current_thread() is threading.main_thread()
+        if handlers:
+            for sig in previous:
+                signal.signal(sig, ask_stop)
         try:
             self._run_phases()
         except RunInterrupted:
             self.checkpoint()
             raise
         finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+            if handlers:
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
             if self.live:
                 self.live.close()  # the movie is playable whatever stopped the run
         self.checkpoint()

@@ -1,4 +1,5 @@
-"""The sweep runner: parallel runs, skipping finished ones, resuming stopped ones, an index."""
+"""The sweep on Dask: a LocalCluster of 2 workers, skipping finished cases, resuming stopped
+ones, surviving a killed worker, Ctrl-C, failing cases, changed cases, and the SLURM script."""
 
 import json
 import os
@@ -7,10 +8,12 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
+from taichi_shear.io import read_state
 from taichi_shear.params import ParameterError
-from taichi_shear.sweep import case_state, command, load_sweep
+from taichi_shear.sweep import case_state, load_sweep
 
 SWEEP = """
 results = "{results}"
@@ -21,7 +24,7 @@ steps = {steps}
 series_every = 500
 profile_every = 500
 sample_from = 0.5
-checkpoint_every = 1000
+checkpoint_every = {ckpt}
 [[case]]
 name = "e0.7"
 contact = {{ e = 0.7 }}
@@ -34,10 +37,17 @@ contact = {{ e = 0.8 }}
 scene = {{ psi = "pi/3" }}
 """
 
+BLOWS_UP = """
+[[case]]
+name = "blows_up"
+contact = { e = 0.8 }
+run = { max_overlap = 1e-5 }
+"""
 
-def write(tmp_path, steps):
+
+def write(tmp_path, steps, ckpt=1000, extra=""):
     f = tmp_path / "sweep.toml"
-    f.write_text(SWEEP.format(results=tmp_path / "res", steps=steps))
+    f.write_text(SWEEP.format(results=tmp_path / "res", steps=steps, ckpt=ckpt) + extra)
     return str(f)
 
 
@@ -46,48 +56,130 @@ def sweep(path, *args, timeout=600):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def test_sweep_runs_skips_and_indexes(tmp_path):
-    path = write(tmp_path, 3000)
-    results, cases = load_sweep(path)
-    assert [n for n, _ in cases] == ["e0.7", "e0.9", "e0.8_pi3"]
+def index(tmp_path):
+    return {r["name"]: r for r in json.loads((tmp_path / "res" / "index.json").read_text())}
+
+
+def wait_for(path, timeout=180):
+    deadline = time.time() + timeout
+    while time.time() < deadline and not os.path.exists(path):
+        time.sleep(0.05)
+    assert os.path.exists(path), f"{path} did not appear in {timeout} s"
+
+
+def test_sweep_runs_skips_indexes_and_reports_a_failing_case(tmp_path):
+    path = write(tmp_path, 3000, extra=BLOWS_UP)
+    results, cases, cluster = load_sweep(path)
+    assert [n for n, _ in cases] == ["e0.7", "e0.9", "e0.8_pi3", "blows_up"] and cluster == {}
     assert cases[2][1].scene.psi == pytest.approx(3.14159265 / 3) and cases[2][1].scene.n == 300
     r = sweep(path, "--jobs", "2")
-    assert r.returncode == 0, r.stdout + r.stderr
-    rows = json.loads((tmp_path / "res" / "index.json").read_text())
-    assert [row["state"] for row in rows] == ["done"] * 3
-    assert all(row["step"] == 3000 and row["p_bottom"] > 0 for row in rows)
-    assert (tmp_path / "res" / "index.csv").read_text().startswith("name,state,step")
-    again = sweep(path)
-    assert "3 done" in again.stdout and "started" not in again.stdout
+    assert r.returncode == 1, r.stdout + r.stderr  # one case failed
+    rows = index(tmp_path)
+    assert [rows[n]["state"] for n in ("e0.7", "e0.9", "e0.8_pi3")] == ["done"] * 3
+    assert all(rows[n]["step"] == 3000 and rows[n]["p_bottom"] > 0 and rows[n]["attempts"] == 1
+               for n in ("e0.7", "e0.9", "e0.8_pi3"))
+    assert len({rows[n]["params_hash"] for n in rows}) == 4
+    assert rows["blows_up"]["state"] == "failed" and "max_overlap" in rows["blows_up"]["reason"]
+    assert (tmp_path / "res" / "index.csv").read_text().startswith("name,state,attempts,step")
+    again = sweep(path, "--only", "e0.7,e0.9,e0.8_pi3")
+    assert again.returncode == 0 and "3 done" in again.stdout
+    assert "submitted" not in again.stdout  # nothing to run: no cluster started
 
 
-def test_stopped_sweep_resumes(tmp_path):
-    path = write(tmp_path, 400000)
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", path, "--jobs",
-                             "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
+def test_a_killed_worker_resumes_its_case_bit_identical(tmp_path):
+    """Two cases with the same parameters on two workers; the worker of one is SIGKILLed after
+    its first checkpoint: the case goes on from that checkpoint on a worker and ends with the
+    same state, bit for bit, as the case nobody touched."""
+    f = tmp_path / "sweep.toml"
+    f.write_text(SWEEP.format(results=tmp_path / "res", steps=120000, ckpt=10000)
+                 .split("[[case]]")[0] + '[[case]]\nname = "a"\n[[case]]\nname = "b"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", str(f),
+                             "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
     res = tmp_path / "res"
-    while time.time() < deadline and not (res / "e0.7" / "checkpoint.npz").exists():
-        time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=180)
-    assert "stopped" in out
-    _, cases = load_sweep(path)
+    wait_for(res / "a" / "checkpoint.npz")
+    pid = json.loads((res / "a" / "worker.json").read_text())["pid"]
+    os.kill(pid, signal.SIGKILL)
+    out, _ = proc.communicate(timeout=400)
+    assert proc.returncode == 0, out
+    rows = index(tmp_path)
+    assert rows["a"]["state"] == rows["b"]["state"] == "done"
+    assert rows["a"]["attempts"] == 2 and rows["b"]["attempts"] == 1
+    assert "attempt 2 (resumable)" in (res / "a" / "run.log").read_text()
+    sa, _ = read_state(str(res / "a" / "final_state.npz"))
+    sb, _ = read_state(str(res / "b" / "final_state.npz"))
+    assert int(sa["step"]) == int(sb["step"]) == 120000
+    np.testing.assert_array_equal(sa["x"], sb["x"])
+    np.testing.assert_array_equal(sa["v"], sb["v"])
+    assert rows["a"]["T"] == rows["b"]["T"]  # the measurements resumed too
+
+
+def test_ctrl_c_stops_every_run_with_a_checkpoint_and_a_rerun_finishes(tmp_path):
+    """SIGINT to the whole process group, as a terminal's Ctrl-C sends it."""
+    path = write(tmp_path, 400000, ckpt=2000)
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", path, "--jobs",
+                             "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    res = tmp_path / "res"
+    wait_for(res / "e0.7" / "checkpoint.npz")
+    wait_for(res / "e0.9" / "checkpoint.npz")
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 130, out
+    rows = index(tmp_path)
+    assert rows["e0.7"]["state"] == rows["e0.9"]["state"] == "stopped", out
+    assert rows["e0.8_pi3"]["state"] in ("stopped", "new")
+    _, cases, _ = load_sweep(path)
     states = {n: case_state(p) for n, p in cases}
-    assert states["e0.7"] == "resumable" and states["e0.8_pi3"] == "new"
-    cmd = command(dict(cases)["e0.7"], "resumable")
-    assert "--resume" in cmd and cmd[cmd.index("--resume") + 1] == str(res / "e0.7")
+    assert states["e0.7"] == states["e0.9"] == "resumable"
+    logs = (res / "e0.7" / "run.log").read_text()
+    assert "stopped at step" in logs
+    # the rerun picks up where it left, with fewer steps to go
+    text = open(path).read().replace("steps = 400000", "steps = 30000")
+    open(path, "w").write(text)
+    stopped_at = read_state(str(res / "e0.7" / "checkpoint.npz"), meta_only=True)[1]["step"]
+    assert 0 < stopped_at < 400000
+    r = sweep(path, "--only", "e0.7", "--jobs", "1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    row = index(tmp_path)["e0.7"]
+    assert row["state"] == "done" and row["step"] == max(30000, stopped_at)
 
 
-def test_bad_sweep_files(tmp_path):
+def test_a_changed_case_is_refused_then_restarted_on_request(tmp_path):
+    path = write(tmp_path, 1000)
+    assert sweep(path, "--only", "e0.7").returncode == 0
+    text = open(path).read().replace("e = 0.7 }", "e = 0.75 }")
+    open(path, "w").write(text)
+    r = sweep(path, "--only", "e0.7")
+    assert r.returncode == 2 and "contact.e: folder 0.7, case 0.75" in r.stderr
+    summary = json.loads((tmp_path / "res" / "e0.7" / "summary.json").read_text())
+    assert summary["params"]["contact"]["e"] == 0.7  # never relabelled
+    r = sweep(path, "--only", "e0.7", "--restart-changed")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "res" / "e0.7.old-1" / "summary.json").exists()
+    summary = json.loads((tmp_path / "res" / "e0.7" / "summary.json").read_text())
+    assert summary["params"]["contact"]["e"] == 0.75
+
+
+@pytest.mark.parametrize("text, match", [
+    ('[base]\nscene = { n = 300 }\n[[case]]\nname = "a"\ncontact = { e = 2.0 }\n', "contact.e"),
+    ('[[case]]\nname = "a"\n[[case]]\nname = "a"\n', "unique"),
+    ('[[case]]\nname = ".."\n', "not allowed"),
+    ('[[case]]\nname = "."\n', "not allowed"),
+    ('[[case]]\nname = "a/b"\n', "not allowed"),
+    ('[[case]]\nname = "a\\u0000b"\n', "not allowed"),
+    ('[[case]]\nname = 5\n', "not allowed"),
+    ('[[case]]\nname = "a"\ncontact = 5\n', "must be a table"),
+    ('[[case]]\nname = "a"\ncontact = { e = 0.5\n', "not valid TOML"),
+    ('[cluster]\nkind = "k8s"\n[[case]]\nname = "a"\n', "cluster.kind"),
+    ('[cluster]\nkind = "local"\ncores = 4\n[[case]]\nname = "a"\n', "cluster.cores"),
+    ('[cluster]\nkind = "scheduler"\n[[case]]\nname = "a"\n', "cluster.address"),
+])
+def test_bad_sweep_files(tmp_path, text, match):
     f = tmp_path / "bad.toml"
-    f.write_text('[base]\nscene = { n = 300 }\n[[case]]\nname = "a"\ncontact = { e = 2.0 }\n')
-    with pytest.raises(ParameterError, match="contact.e"):
+    f.write_text(text)
+    with pytest.raises(ParameterError, match=match):
         load_sweep(str(f))
-    f.write_text('[[case]]\nname = "a"\n[[case]]\nname = "a"\n')
-    with pytest.raises(ParameterError, match="unique"):
-        load_sweep(str(f))
-    assert os.path.exists(f)
 
 
 def test_only_runs_the_named_cases_and_steady_runs_count_as_done(tmp_path):
@@ -98,13 +190,29 @@ def test_only_runs_the_named_cases_and_steady_runs_count_as_done(tmp_path):
     open(path, "w").write(text)
     r = sweep(path, "--only", "e0.9")
     assert r.returncode == 0, r.stdout + r.stderr
-    rows = {row["name"]: row for row in json.loads((tmp_path / "res" / "index.json").read_text())}
+    rows = index(tmp_path)
     assert set(rows) == {"e0.7", "e0.9", "e0.8_pi3"}  # the index lists every case
     assert rows["e0.9"]["state"] == "done" and rows["e0.7"]["state"] == "new"
     # an until-steady run may end before run.steps; it is still finished, not resumable
-    _, cases = load_sweep(path)
+    _, cases, _ = load_sweep(path)
     assert case_state(dict(cases)["e0.9"]) == "done"
     bad = sweep(path, "--only", "nope")
     assert bad.returncode == 2 and "nope" in bad.stderr
     bad = sweep(path, "--jobs", "0")
     assert bad.returncode == 2 and "--jobs" in bad.stderr
+
+
+def test_slurm_job_script_is_generated(tmp_path):
+    pytest.importorskip("dask_jobqueue", reason="dask-jobqueue (the 'cluster' extra) is absent")
+    path = write(tmp_path, 1000, extra='[cluster]\nkind = "slurm"\ncores = 16\nmemory = "32GB"\n'
+                                       'walltime = "12:00:00"\nqueue = "compute"\njobs = 3\n')
+    text = open(path).read().replace("sample_from = 0.5", "sample_from = 0.5\nthreads = 2")
+    open(path, "w").write(text)
+    r = sweep(path, "--show-job-script")
+    assert r.returncode == 0, r.stderr
+    script = r.stdout
+    assert "#SBATCH" in script and "#SBATCH -p compute" in script
+    assert "#SBATCH -t 12:00:00" in script and "--cpus-per-task=16" in script
+    assert "--nworkers 8" in script  # 16 cores, 2 a case: 8 single-task worker processes
+    assert "--resources process=1,cores=2" in script
+    assert not (tmp_path / "res").exists()  # nothing was run or written
