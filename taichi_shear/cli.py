@@ -13,8 +13,16 @@ import sys
 import time
 
 from .io import StateFileError
-from .params import (RESUME_SAFE, ParameterError, Params, apply_overrides, describe,
-                     field_index, load_toml, trajectory_diff)
+from .params import (
+    RESUME_SAFE,
+    ParameterError,
+    Params,
+    apply_overrides,
+    describe,
+    field_index,
+    load_toml,
+    trajectory_diff,
+)
 
 
 def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:

@@ -20,7 +20,6 @@ from contextlib import contextmanager
 
 import numpy as np
 
-
 TMP_PREFIX = ".tmp-"
 """Prefix of the temporary files of :func:`atomic_open` (a killed writer may leave one)."""
 

@@ -314,8 +314,8 @@ def make_jobqueue_cluster(cluster: dict, share: int):
     try:
         import dask_jobqueue
     except ImportError as exc:
-        raise ParameterError("cluster.kind = %r needs dask-jobqueue: pip install "
-                             "'taichi-shear[cluster]'" % cluster["kind"]) from exc
+        raise ParameterError(f"cluster.kind = {cluster['kind']!r} needs dask-jobqueue: pip "
+                             f"install 'taichi-shear[cluster]'") from exc
     cores = int(cluster.get("cores", share))
     if cores < share:
         raise ParameterError(f"cluster.cores = {cores} is below the largest run.threads = "
