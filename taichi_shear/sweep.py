@@ -72,6 +72,16 @@ PROGRESS_TOPIC = "taichi-shear-progress"
 REPORT_EVERY_S = 1.0
 """Seconds between a running case's progress reports (and its look at the stop request)."""
 WORKER_FILE = "worker.json"
+QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.daemon": False,
+}
+"""Dask settings of the local workers: a simulation shares its core with its worker's event
+loop, and Dask's statistical profiler (a stack sample every 10 ms) and 20 ms loop ticks cost a
+run ~5 % of its speed on a 2-core machine (docs/benchmarks.md).  On a cluster, put the same keys
+in the workers' Dask configuration."""
 
 
 # ---------------------------------------------------------------------- the sweep file
@@ -167,7 +177,7 @@ def case_status(p: Params) -> tuple[str, str]:
     out = p.run.out
     summary = os.path.join(out, "summary.json")
     ckpt = os.path.join(out, "checkpoint.npz")
-    saved = None
+    saved, s = None, None
     if os.path.exists(summary):
         try:
             with open(summary) as fh:
@@ -188,7 +198,7 @@ def case_status(p: Params) -> tuple[str, str]:
         return "changed", f"the saved parameters are not valid here ({exc})"
     if diff:
         return "changed", "; ".join(f"{n}: folder {a!r}, case {b!r}" for n, a, b in diff)
-    if os.path.exists(summary):
+    if s is not None:
         # summary.json is written when a run ends; a run until steady ends before run.steps
         if p.run.until_steady or s.get("step", -1) >= p.run.steps:
             return "done", ""
@@ -349,7 +359,7 @@ def start_cluster(cluster: dict, share: int, jobs: int | None, scheduler: str | 
         # every run stops with a checkpoint instead of dying with its worker
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
-            with dask.config.set({"distributed.worker.daemon": False}):
+            with dask.config.set(QUIET_WORKERS):
                 lc = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                   resources={"process": 1, "cores": share},
                                   dashboard_address=cluster.get("dashboard", ":8787"),

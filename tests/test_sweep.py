@@ -216,3 +216,12 @@ def test_slurm_job_script_is_generated(tmp_path):
     assert "--nworkers 8" in script  # 16 cores, 2 a case: 8 single-task worker processes
     assert "--resources process=1,cores=2" in script
     assert not (tmp_path / "res").exists()  # nothing was run or written
+
+
+def test_the_slurm_example_file_is_valid():
+    pytest.importorskip("dask_jobqueue", reason="dask-jobqueue (the 'cluster' extra) is absent")
+    path = os.path.join(os.path.dirname(__file__), "..", "examples", "sweep_slurm.toml")
+    _, cases, cluster = load_sweep(path)
+    assert cluster["kind"] == "slurm" and len(cases) == 3
+    r = sweep(path, "--show-job-script")
+    assert r.returncode == 0 and "--nworkers 16" in r.stdout and "--nthreads 1" in r.stdout
