@@ -130,7 +130,7 @@ def place_flowing(
         p[todo] = base[todo] + u * amp * rng.uniform(size=(len(todo), 1)) ** (1.0 / 3.0)
         if obstacles is None or len(obstacles) == 0:
             break
-        close = np.array([_near_any(p[i], obstacles, box) for i in todo], dtype=bool)
+        close = _near_obstacles(p[todo], obstacles, box)
         todo = todo[close]
         if len(todo) == 0:
             break
@@ -146,6 +146,31 @@ def place_flowing(
 def _near_any(c: np.ndarray, others: np.ndarray, box) -> bool:
     d = displacement_np(c, others, box, False)
     return bool(np.min(np.einsum("ij,ij->i", d, d)) < 1.0)
+
+
+CANDIDATE_MARGIN = 1e-6
+"""Extra radius (d) of the k-d tree's candidate search, far above its rounding."""
+
+
+def _near_obstacles(points: np.ndarray, obstacles: np.ndarray, box) -> np.ndarray:
+    """For each point (m, 3), whether an obstacle centre is closer than 1 (periodic in x and z).
+
+    A k-d tree (scipy's, toroidal in x and z) gives the obstacles within 1 + CANDIDATE_MARGIN of
+    each point, and :func:`_near_any`'s own test decides on those candidates alone: the answer
+    is the same as testing every obstacle, at O(m log n) instead of O(m n)."""
+    from scipy.spatial import cKDTree
+
+    lx, _, lz = box
+    y_lo = min(float(np.min(obstacles[:, 1])), float(np.min(points[:, 1]))) - 2.0
+    y_span = 2.0 * (max(float(np.max(obstacles[:, 1])), float(np.max(points[:, 1]))) - y_lo) + 4.0
+
+    def fold(q):
+        return np.column_stack([q[:, 0] % lx, q[:, 1] - y_lo, q[:, 2] % lz])
+
+    tree = cKDTree(fold(obstacles), boxsize=[lx, y_span, lz])
+    cands = tree.query_ball_point(fold(points), 1.0 + CANDIDATE_MARGIN)
+    return np.array([bool(c) and _near_any(q, obstacles[c], box) for q, c in zip(points, cands)],
+                    dtype=bool)
 
 
 def min_distance(x: np.ndarray, box, periodic_y: bool, n_first: int | None = None) -> float:

@@ -92,12 +92,45 @@ def disordered_wall_xz(
     return arr
 
 
-def _centre_height_field(wall_xz: np.ndarray, lx: float, lz: float, res: float, floor_y: float):
+def _centre_height_field(wall_xz: np.ndarray, lx: float, lz: float, res: float, floor_y: float,
+                         chunk: int = 512):
     """Lowest height a flowing-sphere centre can take above each grid point of the bottom wall.
 
     Grid points are cell centres of spacing ``res``; the wall spheres are centred at y = -0.5 and a
-    flowing centre must stay 1 away from each, and ``floor_y`` above the flat wall.
+    flowing centre must stay 1 away from each, and ``floor_y`` above the flat wall.  Each wall
+    sphere visits only the grid points of the square window that holds its reach (O(wall
+    spheres x window), not O(wall spheres x grid)), ``chunk`` spheres at a time; every value
+    is computed with the same operations as :func:`_centre_height_field_reference`, so the
+    field is equal to it bit for bit (tests/test_geometry.py).
     """
+    nx, nz = max(1, int(round(lx / res))), max(1, int(round(lz / res)))
+    sx, sz = lx / nx, lz / nz
+    gx = (np.arange(nx) + 0.5) * lx / nx
+    gz = (np.arange(nz) + 0.5) * lz / nz
+    h = np.full((nx, nz), floor_y)
+    reach = 0.5 * (WALL_SPHERE_DIAMETER + FLOW_SPHERE_DIAMETER)
+    wx, wz = int(math.ceil(reach / sx)) + 1, int(math.ceil(reach / sz)) + 1
+    off_x, off_z = np.arange(-wx, wx + 1), np.arange(-wz, wz + 1)
+    wall_xz = np.asarray(wall_xz, float).reshape(-1, 2)
+    for k in range(0, len(wall_xz), chunk):
+        cx, cz = wall_xz[k:k + chunk, 0], wall_xz[k:k + chunk, 1]
+        ii = (np.floor(cx / sx).astype(int)[:, None] + off_x) % nx   # (m, window x)
+        jj = (np.floor(cz / sz).astype(int)[:, None] + off_z) % nz   # (m, window z)
+        dx = gx[ii] - cx[:, None]
+        dx -= lx * np.round(dx / lx)
+        dz = gz[jj] - cz[:, None]
+        dz -= lz * np.round(dz / lz)
+        r2 = dx[:, :, None] * dx[:, :, None] + dz[:, None, :] * dz[:, None, :]
+        inside = r2 < reach * reach
+        m, a, b = np.nonzero(inside)
+        np.maximum.at(h, (ii[m, a], jj[m, b]), -0.5 + np.sqrt(reach * reach - r2[inside]))
+    return h, sx, sz
+
+
+def _centre_height_field_reference(wall_xz: np.ndarray, lx: float, lz: float, res: float,
+                                   floor_y: float):
+    """:func:`_centre_height_field` the direct way, every wall sphere against every grid point
+    (O(wall spheres x grid): 40 s at 63 x 32 d); the reference of its test."""
     nx, nz = max(1, int(round(lx / res))), max(1, int(round(lz / res)))
     gx = (np.arange(nx) + 0.5) * lx / nx
     gz = (np.arange(nz) + 0.5) * lz / nz
