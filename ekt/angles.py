@@ -10,12 +10,15 @@ PI_FRACTION = re.compile(r"^\s*(\d*\.?\d*)\s*\*?\s*pi\s*(?:/\s*(\d+\.?\d*))?\s*$
 
 
 def pi_fraction(text: str) -> float | None:
-    """The angle (rad) of a text such as "pi/5", else None (a plain number is not matched)."""
+    """The angle (rad) of a text such as "pi/5", else None (a plain number is not matched);
+    ValueError for a zero denominator ("pi/0")."""
     m = PI_FRACTION.match(text.lower())
     if not m:
         return None
     num = float(m.group(1)) if m.group(1) not in ("", ".") else 1.0
     den = float(m.group(2)) if m.group(2) else 1.0
+    if den == 0.0:
+        raise ValueError(f"angle {text!r} divides by zero")
     return num * math.pi / den
 
 

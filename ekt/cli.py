@@ -53,6 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        print(f"ekt: error: --out {args.out!r} is a file, not a folder", file=sys.stderr)
+        return 2
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as exc:
+        print(f"ekt: error: --out {args.out!r} cannot be created: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
     kw = dict(H=args.H, bc=args.bc, g0=args.g0, half=args.half)
     try:
         if args.sweep:
@@ -63,7 +72,6 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"ekt: error: {exc}", file=sys.stderr)
         return 2
-    os.makedirs(args.out, exist_ok=True)
     rows = []
     for r in results:
         tag = f"ekt_e{r.e:g}_{r.bc}"

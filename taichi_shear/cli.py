@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from .io import StateFileError
+from .io import OutputFolderError, StateFileError
 from .params import (
     RESUME_SAFE,
     ParameterError,
@@ -31,7 +31,11 @@ def _param_parser(prog: str, description: str) -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scene_file", nargs="?", help="TOML scene file ([scene], [contact], [run])")
     ap.add_argument("--resume", metavar="DIR", default=None,
-                    help="continue the run whose checkpoint.npz is in DIR (flags override)")
+                    help="continue the run whose checkpoint.npz is in DIR (flags may change "
+                         "only its length, output intervals, live viewer and threads)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace an earlier run's files in the output folder (only "
+                         "taichi-shear's own files are removed)")
     for name, (sec, _field) in field_index().items():
         ap.add_argument(f"--{name}", f"--{sec}.{name}", dest=f"p_{name}", default=None,
                         metavar="VALUE", help=argparse.SUPPRESS)
@@ -80,7 +84,17 @@ def cmd_run(argv: list[str]) -> int:
     from .simulation import RunInterrupted, SimulationError
 
     try:
-        summary = run_job(p, resume=args.resume)
+        summary = run_job(p, resume=args.resume, overwrite=args.overwrite)
+    except (ParameterError, StateFileError, OutputFolderError) as exc:
+        print(f"taichi-shear: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a write failed during the run (disk full, folder removed, ...)
+        print(f"taichi-shear: I/O error: {exc}; the run stopped; its last checkpoint (if any) "
+              f"is {os.path.join(p.run.out, CHECKPOINT)}", file=sys.stderr)
+        return 4
+    except KeyboardInterrupt:  # Ctrl-C before the run's own handler was set (during set-up)
+        print("taichi-shear: interrupted during set-up; nothing was run", file=sys.stderr)
+        return 130
     except SimulationError as exc:
         print(f"taichi-shear: {exc}", file=sys.stderr)
         return 3

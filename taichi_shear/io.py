@@ -16,6 +16,7 @@ import json
 import os
 import platform
 import tempfile
+import time
 from contextlib import contextmanager
 
 import numpy as np
@@ -68,19 +69,23 @@ def remove_stale_temporaries(folder: str) -> list[str]:
     return gone
 
 
+class OutputFolderError(ValueError):
+    """An output folder is a file, lies under a file, or cannot be written."""
+
+
 def check_writable_folder(path: str, what: str) -> None:
     """Create ``path`` if needed and check a file can be written there, before any work;
-    raise OSError naming ``what`` (the parameter) otherwise."""
+    raise :class:`OutputFolderError` naming ``what`` (the parameter) otherwise."""
     if os.path.exists(path) and not os.path.isdir(path):
-        raise NotADirectoryError(f"{what} = {path!r} is a file, not a folder")
+        raise OutputFolderError(f"{what} = {path!r} is a file, not a folder")
     try:
         os.makedirs(path, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=path, prefix=TMP_PREFIX, suffix="probe")
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise PermissionError(f"{what} = {path!r} cannot be written: {exc.strerror or exc}") \
-            from exc
+        raise OutputFolderError(f"{what} = {path!r} cannot be written: "
+                                f"{exc.strerror or exc}") from exc
 
 
 def write_json(path: str, data: dict) -> None:
@@ -207,3 +212,49 @@ def _cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+class FolderLocked(OutputFolderError):
+    """Another process holds the lock of a run or sweep folder."""
+
+
+class FolderLock:
+    """An exclusive lock on ``path`` (fcntl.flock, held while this object lives or until
+    :meth:`release`).  The kernel drops it when its process dies, even by SIGKILL, so a lock
+    is never stale; the file records who held it last (pid, host, start time)."""
+
+    def __init__(self, path: str, what: str):
+        import fcntl
+
+        self.path = path
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _read_holder(fd)
+            os.close(fd)
+            raise FolderLocked(f"{what} {os.path.dirname(path) or '.'!r} is in use by another "
+                               f"process ({holder}); wait for it to end or use another folder") \
+                from None
+        self.previous = _read_holder(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": platform.node(),
+                                 "started": time.strftime("%Y-%m-%d %H:%M:%S")}).encode())
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # closing the descriptor drops the lock
+            self.fd = None
+
+    def __del__(self):
+        self.release()
+
+
+def _read_holder(fd: int) -> str:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        info = json.loads(os.read(fd, 4096).decode() or "{}")
+        return f"pid {info['pid']} on {info['host']}, since {info['started']}"
+    except (ValueError, KeyError, OSError):
+        return "holder unknown"

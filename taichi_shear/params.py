@@ -62,7 +62,11 @@ def parse_angle(value: Any, name: str) -> float:
     if isinstance(value, (int, float)):
         return float(value)
     if isinstance(value, str):
-        angle = pi_fraction(value)
+        try:
+            angle = pi_fraction(value)
+        except ValueError as exc:
+            raise ParameterError(f"{name} = {value!r}: {exc}; allowed: a number (rad) or a "
+                                 f"fraction of pi such as 'pi/5'") from exc
         if angle is not None:
             return angle
         try:
@@ -265,6 +269,15 @@ class RunParams:
     movie_height: int = spec(720, int, lo=16, hi=8192, doc="live frame height (pixels)")
 
 
+SCENE_KIND_FIELDS = {
+    "shear": ("n", "psi", "lx", "lz", "h", "wall", "init", "init_fluct", "wall_speed",
+              "flat_walls", "seed"),
+    "binary": ("partner", "speed", "impact", "copies"),
+    "box": ("n", "phi", "temperature", "seed"),
+}
+"""The scene parameters each kind reads (besides ``kind``); another kind's parameter set away
+from its default is an error, never silently ignored."""
+
 SECTIONS = {"scene": SceneParams, "contact": ContactParams, "run": RunParams}
 
 
@@ -295,6 +308,7 @@ class Params:
                 value = _coerce(getattr(sec, f.name), f.metadata, name, from_text=False)
                 _check_range(value, f.metadata, name)
                 setattr(sec, f.name, value)
+        self._check_scene_kind()
         self._check_time_step()
         self._check_geometry()
         r = self.run
@@ -310,6 +324,18 @@ class Params:
             raise ParameterError("run.mode = 'serial' runs on the CPU only: use 'parallel' or "
                                  "'auto' with run.arch = " + repr(self.run.arch))
         return self
+
+    def _check_scene_kind(self) -> None:
+        s = self.scene
+        used = SCENE_KIND_FIELDS[s.kind]
+        for f in dataclasses.fields(s):
+            if f.name == "kind" or f.name in used or getattr(s, f.name) == f.default:
+                continue
+            owners = [k for k, names in SCENE_KIND_FIELDS.items() if f.name in names]
+            raise ParameterError(
+                f"scene.{f.name} = {getattr(s, f.name)!r} is a parameter of scene.kind = "
+                f"{' or '.join(repr(o) for o in owners)}, not of {s.kind!r}; the {s.kind!r} "
+                f"scene reads {', '.join(used)}")
 
     def _check_time_step(self) -> None:
         bound = C.stable_dt_bound(self.contact.kn)
@@ -414,11 +440,15 @@ def trajectory_hash(p: Params) -> str:
 
 def load_toml(path: str) -> Params:
     """Read a scene file (TOML) into unvalidated Params (call validate())."""
-    with open(path, "rb") as fh:
-        try:
+    try:
+        with open(path, "rb") as fh:
             data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ParameterError(f"{path}: not valid TOML: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not a text (TOML) scene file: {exc}") from exc
+    except OSError as exc:
+        raise ParameterError(f"scene file {path}: {exc.strerror or exc}") from exc
     return Params.from_dict(data)
 
 

@@ -14,24 +14,75 @@ by SIGKILL keeps its last complete checkpoint and never leaves a half-written fi
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import threading
 
+import numpy as np
+
 from . import io
 from .observers import Measurements
-from .params import Params
+from .params import ParameterError, Params
 from .simulation import RunInterrupted, Simulation
 
 CHECKPOINT = "checkpoint.npz"
+LOCK = "run.lock"
+RUN_FILES = ("summary.json", CHECKPOINT, "last_good.npz", "final_state.npz", "final_state.xyz",
+             "final_state.vtk", "profile.csv", "profile.npz", "profile.png", "timeseries.csv",
+             "timeseries.npz", "temperature.png", "latest.png", "profiles_ekt.png")
+"""The files a run writes into its folder (besides movie_<view>.mp4 and snapshots/; a sweep's
+run.log and worker.json are the sweep's, and stay)."""
+
+
+def run_files(out: str) -> list[str]:
+    """The names of a run's own files present in ``out``."""
+    if not os.path.isdir(out):
+        return []
+    names = sorted(os.listdir(out))
+    return [n for n in names if n in RUN_FILES or (n.startswith("movie_") and n.endswith(".mp4"))
+            or (n == "snapshots" and os.path.isdir(os.path.join(out, n)))]
+
+
+def prepare_folder(out: str, resume: bool, overwrite: bool) -> io.FolderLock:
+    """Check ``out`` before any work: writable, not in use by another run (its lock is taken
+    and returned), no stray temporary files; an earlier run's files are refused unless the run
+    resumes it or ``overwrite`` asks to remove them (only a run's own files: :data:`RUN_FILES`,
+    movies, snapshots/)."""
+    io.check_writable_folder(out, "run.out")
+    lock = io.FolderLock(os.path.join(out, LOCK), "run.out")
+    io.remove_stale_temporaries(out)
+    ours = run_files(out)
+    if ours and not resume:
+        if not overwrite:
+            lock.release()
+            shown = ", ".join(ours[:5]) + (", ..." if len(ours) > 5 else "")
+            raise ParameterError(
+                f"run.out = {out!r} holds the files of an earlier run ({shown}); pass "
+                f"--overwrite to replace them (only taichi-shear's own files are removed) or "
+                f"--resume {out} to continue that run")
+        for name in ours:
+            path = os.path.join(out, name)
+            shutil.rmtree(path) if os.path.isdir(path) else os.unlink(path)
+    return lock
 
 
 class Job:
-    """A run and its observers; ``resume`` = a folder holding a checkpoint to continue from."""
+    """A run and its observers; ``resume`` = a folder holding a checkpoint to continue from;
+    ``overwrite`` = remove an earlier run's files from the output folder (else they are an
+    error).  The job holds the folder's lock (run.lock) until :meth:`run` returns."""
 
-    def __init__(self, p: Params, resume: str | None = None):
+    def __init__(self, p: Params, resume: str | None = None, overwrite: bool = False):
         self.p = p
         self.out = p.run.out
-        os.makedirs(self.out, exist_ok=True)
+        self.lock = prepare_folder(self.out, resume is not None, overwrite)
+        try:
+            self._setup(resume)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _setup(self, resume: str | None) -> None:
+        p = self.p
         self.sim = Simulation(p, out=self.out)
         r = p.run
         self.phase = "transient" if r.until_steady else "fixed"
@@ -71,6 +122,7 @@ class Job:
 
     def _resume(self, path: str) -> None:
         state, meta = io.read_state(path)
+        check_checkpoint(path, state, meta, self.sim, self.meas)
         self.sim.restore(state["x"], state["v"], state["acc"], int(state["step"]),
                          state["wall_force"], int(state["wall_steps"]))
         self.phase = meta.get("phase", self.phase)
@@ -104,6 +156,10 @@ class Job:
             self._run_phases()
         except RunInterrupted:
             self.checkpoint()
+            self.lock.release()
+            raise
+        except BaseException:
+            self.lock.release()
             raise
         finally:
             if handlers:
@@ -111,8 +167,11 @@ class Job:
                     signal.signal(sig, handler)
             if self.live:
                 self.live.close()  # the movie is playable whatever stopped the run
-        self.checkpoint()
-        return self.write_outputs()
+        try:
+            self.checkpoint()
+            return self.write_outputs()
+        finally:
+            self.lock.release()
 
     def _run_phases(self) -> None:
         r, sim = self.p.run, self.sim
@@ -178,11 +237,11 @@ class Job:
         return meta
 
 
-def run_job(p: Params, resume: str | None = None) -> dict:
+def run_job(p: Params, resume: str | None = None, overwrite: bool = False) -> dict:
     """Run validated parameters ``p`` (continuing the checkpoint in ``resume``, if given) and
     write summary.json, final_state.{npz,xyz}, checkpoint.npz and, for the shear cell,
     timeseries.{csv,npz}, profile.{csv,npz} and profile.png.  Returns the summary dict."""
-    return Job(p, resume).run()
+    return Job(p, resume, overwrite).run()
 
 
 def resume_params(folder: str) -> Params:
@@ -191,3 +250,50 @@ def resume_params(folder: str) -> Params:
     p = Params.from_dict(meta["params"])
     p.run.out = folder
     return p
+
+
+CHECKPOINT_KEYS = ("x", "v", "acc", "step", "wall_force", "wall_steps", "n_flow", "wall_id")
+
+
+def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) -> None:
+    """Refuse a checkpoint that cannot continue this run, with a message naming what is wrong:
+    missing keys, another package version's format, shapes that do not match the scene,
+    non-finite values, a missing measurement state."""
+    missing = [k for k in CHECKPOINT_KEYS if k not in state]
+    if missing:
+        raise io.StateFileError(f"{path}: not a complete checkpoint: missing {missing}")
+    from . import __version__
+
+    if meta.get("version") != __version__:
+        raise io.StateFileError(f"{path}: written by taichi-shear {meta.get('version')!r}, "
+                                f"this is {__version__}: its format may differ")
+    sc = sim.scene
+    n_all = len(sc.x)
+    want = {"x": (n_all, 3), "v": (n_all, 3), "acc": (sc.n_flow, 3), "wall_force": (2, 3)}
+    for key, shape in want.items():
+        if tuple(np.shape(state[key])) != shape:
+            raise io.StateFileError(f"{path}: {key} has shape {tuple(np.shape(state[key]))}, "
+                                    f"this run's scene needs {shape} ({sc.n_flow} flowing and "
+                                    f"{sc.n_wall} wall spheres)")
+        if not np.all(np.isfinite(state[key])):
+            raise io.StateFileError(f"{path}: {key} holds NaN or infinite values")
+    if int(state["n_flow"]) != sc.n_flow or not np.array_equal(state["wall_id"], sc.wall_id):
+        raise io.StateFileError(f"{path}: its spheres (n_flow = {int(state['n_flow'])}) are not "
+                                f"this scene's ({sc.n_flow})")
+    if int(state["step"]) < 0 or int(state["wall_steps"]) < 0:
+        raise io.StateFileError(f"{path}: negative step count")
+    if meas is not None:
+        wanted = set(meas.state())
+        have = {k[2:] for k in state if k.startswith("m_")}
+        if wanted - have:
+            raise io.StateFileError(f"{path}: the measurements' state is incomplete (missing "
+                                    f"{sorted(wanted - have)[:3]})")
+        fresh = meas.state()
+        for k in wanted:
+            # series grow with the run: only their trailing axes (slices) and the per-sphere
+            # arrays' lengths must match this scene
+            have_shape, want_shape = np.shape(state["m_" + k]), np.shape(fresh[k])
+            fixed = k.startswith("trap_")
+            if (have_shape != want_shape) if fixed else (have_shape[1:] != want_shape[1:]):
+                raise io.StateFileError(f"{path}: measurement state m_{k} has shape "
+                                        f"{have_shape}, this run needs {want_shape}")

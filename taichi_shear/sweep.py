@@ -72,6 +72,7 @@ PROGRESS_TOPIC = "taichi-shear-progress"
 REPORT_EVERY_S = 1.0
 """Seconds between a running case's progress reports (and its look at the stop request)."""
 WORKER_FILE = "worker.json"
+SWEEP_LOCK = "sweep.lock"
 QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "500ms",
@@ -245,13 +246,14 @@ def run_case(name: str, pdict: dict, stop_name: str | None) -> dict:
     attempt = _record_worker(out)
     _log(out, f"attempt {attempt} ({state}) on {os.uname().nodename} pid {os.getpid()}")
     try:
-        job = Job(p, resume=out if state == "resumable" else None)
+        # a "new" case may hold what an earlier failed attempt left (run.log, last_good.npz)
+        job = Job(p, resume=out if state == "resumable" else None, overwrite=state == "new")
         job.sim.attach(p.run.steps_per_launch, _Reporter(name, p.run.steps, stop))
         summary = job.run()
     except RunInterrupted as exc:
         _log(out, f"stopped at step {exc.step} with a checkpoint")
         return {"name": name, "state": "stopped", "step": exc.step, "reason": ""}
-    except (SimulationError, ParameterError, ValueError, OSError) as exc:
+    except (SimulationError, ParameterError, ValueError, OSError) as exc:  # FolderLocked too
         _log(out, f"failed: {exc}")
         return {"name": name, "state": "failed", "step": None,
                 "reason": f"{type(exc).__name__}: {exc}"}
@@ -480,6 +482,16 @@ def run_sweep(path: str, jobs: int | None = None, log=print, only: list[str] | N
             raise ParameterError(f"{path}: no case named {missing}; cases: {sorted(known)}")
         cases = [(n, p) for n, p in all_cases if n in set(only)]
     io.check_writable_folder(results, "--results")
+    lock = io.FolderLock(os.path.join(results, SWEEP_LOCK), "the sweep's results folder")
+    try:
+        return _sweep_locked(results, all_cases, cases, cluster, jobs, scheduler, retries,
+                             restart_changed, log)
+    finally:
+        lock.release()
+
+
+def _sweep_locked(results, all_cases, cases, cluster, jobs, scheduler, retries,
+                  restart_changed, log) -> list[dict]:
     status = {n: case_status(p) for n, p in cases}
     changed = {n: r for n, (s, r) in status.items() if s == "changed"}
     if changed and not restart_changed:
@@ -614,7 +626,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = run_sweep(args.sweep_file, args.jobs, only=only, results=args.results,
                          scheduler=args.scheduler, retries=args.retries,
                          restart_changed=args.restart_changed)
-    except (ParameterError, OSError) as exc:
+    except (ParameterError, io.OutputFolderError, io.StateFileError, OSError) as exc:
         print(f"taichi-shear sweep: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
