@@ -23,6 +23,12 @@ def pi_fraction(text: str) -> float | None:
 
 
 def angle_arg(text: str) -> float:
-    """argparse type: radians, or a fraction of pi."""
-    value = pi_fraction(text)
-    return float(text) if value is None else value
+    """argparse type: radians, or a fraction of pi (a bad one: argparse's error, with why)."""
+    import argparse
+
+    try:
+        value = pi_fraction(text)
+        return float(text) if value is None else value
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an angle (a number in rad or a "
+                                         f"fraction of pi such as 'pi/5'): {exc}") from exc

@@ -61,15 +61,15 @@ def params_from_args(args: argparse.Namespace) -> Params:
                              f"meta entry: not a taichi-shear checkpoint")
     p = Params.from_dict(meta["params"])
     p.run.out = args.resume
-    p = apply_overrides(p, overrides).validate()
-    diff = trajectory_diff(meta["params"], p)
+    p = apply_overrides(p, overrides)
+    diff = trajectory_diff(meta["params"], p)  # before validate: the change is the error
     if diff:
         name, old, new = diff[0]
         raise ParameterError(
             f"--resume continues a run, it does not change its physics: {name} = {new!r} "
             f"differs from the checkpoint's {old!r}; a resumed run may change only "
             f"{', '.join(sorted(RESUME_SAFE))}")
-    return p
+    return p.validate()
 
 
 def cmd_run(argv: list[str]) -> int:
@@ -230,7 +230,11 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()
-    rc = COMMANDS[argv[0]](argv[1:])
+    try:
+        rc = COMMANDS[argv[0]](argv[1:])
+    except KeyboardInterrupt:  # Ctrl-C while importing or setting up, before any run began
+        print(f"taichi-shear {argv[0]}: interrupted", file=sys.stderr)
+        return 130
     if os.environ.get("TAICHI_SHEAR_TIMING"):
         print(f"[{argv[0]} took {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
     return rc

@@ -221,12 +221,13 @@ class FolderLocked(OutputFolderError):
 class FolderLock:
     """An exclusive lock on ``path`` (fcntl.flock, held while this object lives or until
     :meth:`release`).  The kernel drops it when its process dies, even by SIGKILL, so a lock
-    is never stale; the file records who held it last (pid, host, start time)."""
+    is never stale; the file records its holder (pid, host, start time), and :attr:`previous`
+    is the record a killed holder left (None after a clean release)."""
 
     def __init__(self, path: str, what: str):
         import fcntl
 
-        self.path = path
+        self.path, self.fd = path, None
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -243,7 +244,10 @@ class FolderLock:
         self.fd = fd
 
     def release(self) -> None:
+        """Drop the lock; the record is emptied first, so a record found by the next holder
+        (:attr:`previous`) means its last holder died without releasing (killed)."""
         if self.fd is not None:
+            os.ftruncate(self.fd, 0)
             os.close(self.fd)  # closing the descriptor drops the lock
             self.fd = None
 
@@ -251,10 +255,13 @@ class FolderLock:
         self.release()
 
 
-def _read_holder(fd: int) -> str:
+def _read_holder(fd: int) -> str | None:
     try:
         os.lseek(fd, 0, os.SEEK_SET)
-        info = json.loads(os.read(fd, 4096).decode() or "{}")
+        text = os.read(fd, 4096).decode()
+        if not text:
+            return None
+        info = json.loads(text)
         return f"pid {info['pid']} on {info['host']}, since {info['started']}"
     except (ValueError, KeyError, OSError):
         return "holder unknown"

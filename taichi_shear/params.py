@@ -414,8 +414,8 @@ trajectory or the measurements' layout and must equal the checkpoint's."""
 
 
 def trajectory_diff(old: dict, new: Params) -> list[tuple[str, Any, Any]]:
-    """(name, old value, new value) of every parameter outside :data:`RESUME_SAFE` in which the
-    validated ``new`` differs from ``old`` (a :meth:`Params.to_dict` of a saved run)."""
+    """(name, old value, new value) of every parameter outside :data:`RESUME_SAFE` in which
+    ``new`` (validated or not) differs from ``old`` (a :meth:`Params.to_dict` of a saved run)."""
     ref = Params.from_dict(old).validate().to_dict()
     now = new.to_dict()
     diff = []

@@ -50,12 +50,20 @@ def prepare_folder(out: str, resume: bool, overwrite: bool) -> io.FolderLock:
     movies, snapshots/)."""
     io.check_writable_folder(out, "run.out")
     lock = io.FolderLock(os.path.join(out, LOCK), "run.out")
+    if lock.previous:
+        import warnings
+
+        warnings.warn(f"the previous run in {out} ({lock.previous}) was killed; "
+                      + ("continuing from its last checkpoint" if resume else
+                         "its files are replaced" if overwrite else "its files are there"),
+                      RuntimeWarning, stacklevel=3)
     io.remove_stale_temporaries(out)
     ours = run_files(out)
     if ours and not resume:
         if not overwrite:
             lock.release()
-            shown = ", ".join(ours[:5]) + (", ..." if len(ours) > 5 else "")
+            key = sorted(ours, key=lambda n: n not in ("summary.json", CHECKPOINT))
+            shown = ", ".join(key[:5]) + (", ..." if len(key) > 5 else "")
             raise ParameterError(
                 f"run.out = {out!r} holds the files of an earlier run ({shown}); pass "
                 f"--overwrite to replace them (only taichi-shear's own files are removed) or "

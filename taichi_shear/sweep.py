@@ -483,6 +483,9 @@ def run_sweep(path: str, jobs: int | None = None, log=print, only: list[str] | N
         cases = [(n, p) for n, p in all_cases if n in set(only)]
     io.check_writable_folder(results, "--results")
     lock = io.FolderLock(os.path.join(results, SWEEP_LOCK), "the sweep's results folder")
+    if lock.previous:
+        log(f"warning: the previous sweep in {results} ({lock.previous}) was killed without "
+            f"stopping its runs; its cases go on from their last checkpoints")
     try:
         return _sweep_locked(results, all_cases, cases, cluster, jobs, scheduler, retries,
                              restart_changed, log)
