@@ -3,9 +3,10 @@
 The cell: N = 3132 flowing + 340 wall spheres, psi = pi/5, e = 0.7, dt = t_c/30, f64, started
 like the LAMMPS peer (linear velocity profile plus Gaussian noise of 0.1), equilibrated for
 ``--equil`` steps untimed, then timed for ``--steps`` steps, ``--repeats`` times; the median is
-reported.  LAMMPS runs ../shared/peers/lammps/bench.sh (same scene, same dt, skin 0.1, its
-fastest settings) between the Taichi repeats, so both see the same machine state.  JIT time is
-measured in fresh processes: cold (an empty offline cache) and warm (the cache just filled).
+reported.  LAMMPS runs the peer's bench.sh given with ``--lammps-bench PATH`` (same scene,
+same dt, skin 0.1, its fastest settings) between the Taichi repeats, so both see the same
+machine state.  JIT time is measured in fresh processes: cold (an empty offline cache) and
+warm (the cache just filled).
 """
 
 from __future__ import annotations
@@ -24,16 +25,17 @@ LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (
 
 
 def find_lammps_bench(explicit: str | None) -> str | None:
-    """bench.sh of the LAMMPS peer: --lammps-dir, else ../shared/peers/lammps beside the repo."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    candidates = [explicit] if explicit else [
-        os.path.join(here, "..", "..", "shared", "peers", "lammps"),
-        os.path.join(os.getcwd(), "..", "shared", "peers", "lammps"),
-    ]
-    for c in candidates:
-        if c and os.path.exists(os.path.join(c, "bench.sh")):
-            return os.path.abspath(os.path.join(c, "bench.sh"))
-    return None
+    """The LAMMPS peer's bench.sh, only from a path the user gave (``--lammps-bench``, a file or
+    the folder holding it; or the TAICHI_SHEAR_LAMMPS_BENCH environment variable): a script is
+    never picked up from the current directory or beside the package by itself.  None if none
+    was given; a given path that holds no bench.sh is an error."""
+    given = explicit or os.environ.get("TAICHI_SHEAR_LAMMPS_BENCH")
+    if not given:
+        return None
+    path = os.path.join(given, "bench.sh") if os.path.isdir(given) else given
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"--lammps-bench {given!r}: no LAMMPS bench script there")
+    return os.path.abspath(path)
 
 
 def run_lammps(script: str, steps: int) -> dict[int, float]:
@@ -193,7 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--precision", default="f64", choices=("f64", "f32"))
     ap.add_argument("--skin", type=float, default=None,
                     help="neighbour-list skin (d); default: run.skin's default")
-    ap.add_argument("--lammps-dir", default=None, help="folder holding the peer's bench.sh")
+    ap.add_argument("--lammps-bench", "--lammps-dir", dest="lammps_bench", default=None,
+                    metavar="PATH", help="the LAMMPS peer's bench.sh (or its folder); without "
+                    "it (or TAICHI_SHEAR_LAMMPS_BENCH) LAMMPS is not run")
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT measurement")
     ap.add_argument("--no-launch", action="store_true", help="skip the launch-cost measurement")
@@ -237,9 +241,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.precision}, skin {args.skin}, dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
           f"{sim.dt:.4g}")
     sim.run(args.equil)
-    script = None if args.no_lammps else find_lammps_bench(args.lammps_dir)
+    try:
+        script = None if args.no_lammps else find_lammps_bench(args.lammps_bench)
+    except FileNotFoundError as exc:
+        print(f"taichi-shear bench: error: {exc}", file=sys.stderr)
+        return 2
     if not args.no_lammps and script is None:
-        print("LAMMPS peer not found (--lammps-dir): LAMMPS skipped")
+        print("LAMMPS peer not run: give its script with --lammps-bench PATH (e.g. "
+              "../shared/peers/lammps/bench.sh)")
     rates, lmp = [], {1: [], 2: []}
     for rep in range(args.repeats):
         t0 = time.perf_counter()
