@@ -89,7 +89,10 @@ class Simulation:
         self.out = out
         r = params.run
         self.backend = backend.init(r.arch, r.precision, r.threads)
+        note = _SetupNotes(r.progress and params.scene.n >= LARGE_SCENE)
+        note(f"placing {params.scene.n:,} spheres and the walls")
         self.scene = build_scene(params)
+        note(f"allocating the engine for {len(self.scene.x):,} spheres and compiling it")
         self.contact = derived_contact(params)
         self.dt = self.contact["dt"]
         self.mode = params.resolved_mode()
@@ -105,6 +108,7 @@ class Simulation:
         self.engine.prime()
         self.engine.advance(0)  # compiles the stepping kernel, so its JIT time is counted apart
         self.timings["jit_s"] = time.perf_counter() - t0
+        note("ready")
         self.engine.take_wall_forces()  # priming is not a step: start the wall sums empty
         self.engine.keep_good()
         self._raise_on_guard()
@@ -298,6 +302,22 @@ class Simulation:
             "timings": self.timing_summary(),
             "machine": machine_info(),
         }
+
+
+LARGE_SCENE = 20_000
+"""Flowing spheres from which the set-up (seconds to tens of seconds) reports its stages."""
+
+
+class _SetupNotes:
+    """Stage lines of a long set-up on stderr, each with the seconds since the first."""
+
+    def __init__(self, on: bool):
+        self.on, self.t0 = on, time.perf_counter()
+
+    def __call__(self, stage: str) -> None:
+        if self.on:
+            sys.stderr.write(f"set-up ({time.perf_counter() - self.t0:5.1f} s): {stage}\n")
+            sys.stderr.flush()
 
 
 class Progress:

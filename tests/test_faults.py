@@ -267,3 +267,19 @@ def test_a_full_disk_stops_the_run_with_a_message_and_keeps_the_checkpoint(tmp_p
     assert r.returncode == 0, r.stderr
     final = read_state(str(out / "final_state.npz"))[0]
     np.testing.assert_array_equal(final["x"], reference["x"])
+
+
+def test_bench_runs_no_lammps_script_it_was_not_given(tmp_path, monkeypatch):
+    from taichi_shear.bench import find_lammps_bench
+
+    planted = tmp_path / "shared" / "peers" / "lammps"
+    planted.mkdir(parents=True)
+    (planted / "bench.sh").write_text("echo planted\n")
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.delenv("TAICHI_SHEAR_LAMMPS_BENCH", raising=False)
+    assert find_lammps_bench(None) is None  # ../shared/peers/lammps is never picked up
+    assert find_lammps_bench(str(planted)) == str(planted / "bench.sh")
+    with pytest.raises(FileNotFoundError, match="no LAMMPS bench script"):
+        find_lammps_bench(str(tmp_path / "nowhere"))

@@ -75,3 +75,28 @@ def test_disordered_wall_is_random_monolayer():
     assert len(bottom) > 100
     assert scenes.min_distance(bottom, sc.box, False) >= 1.0 - 1e-12
     assert 0.3 < sc.mean_volume_fraction < 0.5
+
+
+@pytest.mark.parametrize("psi, wall", [(math.pi / 5, "hex"), (math.pi / 3, "hex"),
+                                       (math.pi / 5, "disordered")])
+def test_fast_accessible_volume_and_placement_equal_the_direct_ones(psi, wall):
+    """The windowed height field and the k-d tree placement give the paper's cells bit for bit
+    as the direct O(walls x grid) and O(spheres x walls) codes did."""
+    import numpy as np
+
+    from taichi_shear import scenes
+    from taichi_shear import walls as W
+
+    rng = np.random.default_rng(4)
+    xz = W.hex_wall_xz(psi, 20.0, 10.0) if wall == "hex" else \
+        W.disordered_wall_xz(rng, 20.0, 10.0, 278)
+    fast = W._centre_height_field(xz, 20.0, 10.0, 0.05, -0.5)
+    slow = W._centre_height_field_reference(xz, 20.0, 10.0, 0.05, -0.5)
+    assert np.array_equal(fast[0], slow[0]) and fast[1:] == slow[1:]
+    pts = np.column_stack([rng.uniform(0, 20, 3000), rng.uniform(-0.2, 1.5, 3000),
+                           rng.uniform(0, 10, 3000)])
+    obstacles = np.column_stack([xz[:, 0], np.full(len(xz), -0.5), xz[:, 1]])
+    box = (20.0, 20.0, 10.0)
+    near = scenes._near_obstacles(pts, obstacles, box)
+    direct = np.array([scenes._near_any(q, obstacles, box) for q in pts])
+    assert np.array_equal(near, direct) and 0 < near.sum() < len(pts)
