@@ -83,6 +83,9 @@ def cmd_run(argv: list[str]) -> int:
     from .runner import CHECKPOINT, run_job
     from .simulation import RunInterrupted, SimulationError
 
+    if p.run.live:
+        print(f"watch it: taichi-shear view {p.run.out}  (then open the address it prints)",
+              flush=True)
     try:
         summary = run_job(p, resume=args.resume, overwrite=args.overwrite)
     except (ParameterError, StateFileError, OutputFolderError) as exc:
@@ -212,21 +215,28 @@ def cmd_ekt(argv: list[str]) -> int:
     return ekt_main(argv)
 
 
+def cmd_view(argv: list[str]) -> int:
+    from .viewer import main as view_main
+
+    return view_main(argv)
+
+
 COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt,
-            "movie": cmd_movie, "plot": cmd_plot, "sweep": cmd_sweep}
+            "movie": cmd_movie, "plot": cmd_plot, "sweep": cmd_sweep, "view": cmd_view}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep} ...\n"
+        print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep,view} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
               "  params  list every parameter with its default, range and unit\n"
               "  ekt     solve the EKT plane-shear problem (taichi-shear ekt --help)\n"
               "  movie   render saved snapshots into an MP4 (taichi-shear movie --help)\n"
               "  plot    a run's profiles with EKT curves (taichi-shear plot --help)\n"
-              "  sweep   many runs, one per core, resumable (taichi-shear sweep --help)",
+              "  sweep   many runs on Dask, resumable (taichi-shear sweep --help)\n"
+              "  view    watch a run or a sweep in a local web page (taichi-shear view --help)",
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()

@@ -24,10 +24,11 @@ from . import io
 from .observers import Measurements
 from .params import ParameterError, Params
 from .simulation import RunInterrupted, Simulation
+from .status import LiveStatus
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = "run.lock"
-RUN_FILES = ("summary.json", CHECKPOINT, "last_good.npz", "final_state.npz", "final_state.xyz",
+RUN_FILES = ("summary.json", CHECKPOINT, "live.json", "last_good.npz", "final_state.npz", "final_state.xyz",
              "final_state.vtk", "profile.csv", "profile.npz", "profile.png", "timeseries.csv",
              "timeseries.npz", "temperature.png", "latest.png", "profiles_ekt.png")
 """The files a run writes into its folder (besides movie_<view>.mp4 and snapshots/; a sweep's
@@ -105,6 +106,8 @@ class Job:
             self.sim.attach(r.checkpoint_every, lambda s: self.checkpoint())
         if r.snapshot_every:
             self.sim.attach(r.snapshot_every, lambda s: self.snapshot())
+        self.status = LiveStatus(self)
+        self.sim.attach(r.series_every, self.status)
         self.live = None
         if r.live:
             from render.movie import LiveViewer
@@ -164,9 +167,11 @@ class Job:
             self._run_phases()
         except RunInterrupted:
             self.checkpoint()
+            self._final_status("stopped")
             self.lock.release()
             raise
         except BaseException:
+            self._final_status("failed")
             self.lock.release()
             raise
         finally:
@@ -177,9 +182,24 @@ class Job:
                 self.live.close()  # the movie is playable whatever stopped the run
         try:
             self.checkpoint()
-            return self.write_outputs()
+            summary = self.write_outputs()
+            self._final_status("done")
+            return summary
         finally:
             self.lock.release()
+
+    def _final_status(self, state: str) -> None:
+        """live.json's last word; a failure to write it never hides the run's own outcome."""
+        try:
+            self.status.write(state)
+        except Exception:  # noqa: BLE001 - e.g. the disk is full: the run's error matters more
+            pass
+
+    def target_step(self) -> int:
+        """The step this run goes to, as far as it is known now."""
+        if self.phase == "averaging":
+            return int(getattr(self, "average_end", self.p.run.steps))
+        return int(self.p.run.steps)
 
     def _run_phases(self) -> None:
         r, sim = self.p.run, self.sim
