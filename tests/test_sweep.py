@@ -225,3 +225,33 @@ def test_the_slurm_example_file_is_valid():
     assert cluster["kind"] == "slurm" and len(cases) == 3
     r = sweep(path, "--show-job-script")
     assert r.returncode == 0 and "--nworkers 16" in r.stdout and "--nthreads 1" in r.stdout
+
+
+def test_a_killed_sweep_takes_its_runs_with_it_and_the_rerun_reports_it(tmp_path):
+    path = write(tmp_path, 4000000, ckpt=2000)
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", path, "--jobs",
+                             "2", "--only", "e0.7,e0.9"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    res = tmp_path / "res"
+    wait_for(res / "e0.7" / "checkpoint.npz")
+    wait_for(res / "e0.9" / "checkpoint.npz")
+    pids = [json.loads((res / n / "worker.json").read_text())["pid"] for n in ("e0.7", "e0.9")]
+    proc.kill()
+    proc.communicate(timeout=60)
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+            return True
+        except ProcessLookupError:
+            return False
+
+    deadline = time.time() + 60
+    while any(alive(p) for p in pids) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(p) for p in pids)  # no run goes on orphaned
+    text = open(path).read().replace("steps = 4000000", "steps = 6000")
+    open(path, "w").write(text)
+    r = sweep(path, "--only", "e0.7", "--jobs", "1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "previous sweep" in r.stdout and "was killed" in r.stdout
