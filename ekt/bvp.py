@@ -28,6 +28,7 @@ A failure returns a result with ``success = False`` and a message; a returned pr
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import IntEnum
 
 import numpy as np
 from scipy.integrate import solve_bvp
@@ -43,12 +44,35 @@ E_START = 0.9
 """Restitution from which the e-continuation starts when a direct solve fails."""
 
 
+class Status(IntEnum):
+    """Why a solve ended (``EKTResult.status``); :data:`MESSAGES` gives each its text, and
+    ``EKTResult.message`` adds the particulars (scipy's own reason where it failed)."""
+
+    CONVERGED = 0
+    NOT_CONVERGED = 1      # solve_bvp (and every continuation) failed
+    CLIPPED = 2            # the profile reached the volume-fraction clip
+    BOUNDARY = 3           # a returned profile misses its boundary conditions
+    BAD_PRESSURE = 4       # non-positive or non-finite pressure
+
+
+MESSAGES = {
+    Status.CONVERGED: "converged",
+    Status.NOT_CONVERGED: "the boundary-value solver did not converge",
+    Status.CLIPPED: "the volume fraction reached the clip below random close packing",
+    Status.BOUNDARY: "the boundary conditions are not met",
+    Status.BAD_PRESSURE: "the pressure is not positive",
+}
+
+
 @dataclass
 class EKTResult:
     """Profiles across the full gap and the constant stresses of one plane-shear solution.
 
     y (d), nu, u (V), T (V^2), Q (rho_p V^3); p, s (rho_p V^2); u_w: slip at the resting wall,
-    Q_w: energy flux from it; success/status/message as in scipy's solvers."""
+    Q_w: energy flux from it; success, status (a :class:`Status`) and message as in scipy's
+    solvers; residual: solve_bvp's largest rms residual; steps: solves tried; extra: plain data
+    (floats, strings) only.  The solver's spline is kept privately for warm starts (``guess``)
+    and for :meth:`ode_residual`."""
 
     y: np.ndarray
     nu: np.ndarray
@@ -72,10 +96,25 @@ class EKTResult:
     residual: float = np.nan
     steps: int = 0
     extra: dict = field(default_factory=dict)
+    _sol: object = field(default=None, repr=False, compare=False)
+    _problem: object = field(default=None, repr=False, compare=False)
 
     @property
     def s_over_p(self) -> float:
         return self.s / self.p
+
+    def ode_residual(self, points: int = 1000) -> float:
+        """Largest |y' - f(y)| of the returned spline at ``points`` points, relative to the
+        solution's scale: an independent check of the equations the solver claims to solve
+        (nan for a failed solve)."""
+        if self._sol is None:
+            return float("nan")
+        sol, prob = self._sol, self._problem
+        x = np.linspace(0, prob.length, points)
+        d = sol.sol(x, 1)
+        f = prob.rhs(x, sol.sol(x), sol.p)
+        scale = np.abs(sol.y).max(axis=1, keepdims=True) / prob.length + 1e-12
+        return float(np.max(np.abs(d - f) / scale))
 
 
 class _Problem:
@@ -148,11 +187,13 @@ def _solve_once(prob: _Problem, x, Y, P, tol, max_nodes):
 
 
 def _continue_lambda(prob: _Problem, x, Y, P, tol, max_nodes, lam_from=0.0, max_steps=60):
-    """Raise the wall strength from lam_from to 1; returns (solution or None, steps taken)."""
+    """Raise the wall strength from lam_from to 1; returns (solution or None, steps taken).
+    scipy's reason for the last failed solve is kept in ``prob.last_failure``."""
     lam, step, steps, sol = lam_from, 0.25, 0, None
     if lam_from >= 1.0:
         prob.lam = 1.0
         sol = _solve_once(prob, x, Y, P, tol, max_nodes)
+        _note_failure(prob, sol)
         return (sol if sol is not None and sol.success else None), 1
     while lam < 1.0 and steps < max_steps:
         trial = min(1.0, lam + step)
@@ -164,37 +205,50 @@ def _continue_lambda(prob: _Problem, x, Y, P, tol, max_nodes, lam_from=0.0, max_
             x, Y, P = cand.x, cand.y, cand.p
             step = min(0.5, step * 1.5)
         else:
+            _note_failure(prob, cand)
             step *= 0.5
             if step < 1e-3:
                 return None, steps
     return (sol if lam >= 1.0 else None), steps
 
 
-def _check(prob: _Problem, sol, tol) -> tuple[bool, str, float]:
-    """Is this a solution we can hand out?  (ok, message, residual)."""
+def _note_failure(prob: _Problem, cand) -> None:
+    if cand is None:
+        prob.last_failure = "solve_bvp raised an error (overflow or a singular Jacobian)"
+    elif not cand.success:
+        prob.last_failure = f"solve_bvp: {cand.message}"
+
+
+def _check(prob: _Problem, sol, tol) -> tuple[Status, str, float]:
+    """Is this a solution we can hand out?  (status, message, residual)."""
     if sol is None or not sol.success:
-        return False, "solve_bvp did not converge" if sol is None else sol.message, np.nan
+        why = getattr(prob, "last_failure", None) or (sol.message if sol is not None else
+                                                      "no solve succeeded")
+        return Status.NOT_CONVERGED, f"{MESSAGES[Status.NOT_CONVERGED]} ({why})", np.nan
     resid = float(np.max(sol.rms_residuals))
     nu = sol.y[1]
     if np.any(nu <= NU_MIN) or np.any(nu >= NU_RCP - NU_GAP):
-        return False, f"volume fraction reached the clip [{NU_MIN}, {NU_RCP - NU_GAP}]", resid
+        return (Status.CLIPPED, f"{MESSAGES[Status.CLIPPED]} [{NU_MIN}, {NU_RCP - NU_GAP}]",
+                resid)
     bc = prob.bc(sol.y[:, 0], sol.y[:, -1], sol.p)
     if np.max(np.abs(bc)) > 1e-6:
-        return False, f"boundary conditions not met (max residual {np.max(np.abs(bc)):.2g})", resid
+        return (Status.BOUNDARY, f"{MESSAGES[Status.BOUNDARY]} (max residual "
+                f"{np.max(np.abs(bc)):.2g})", resid)
     p, _ = prob.stresses(sol.p)
     if not np.isfinite(p) or p <= 0:
-        return False, "non-positive pressure", resid
-    return True, "converged", resid
+        return Status.BAD_PRESSURE, MESSAGES[Status.BAD_PRESSURE], resid
+    return Status.CONVERGED, MESSAGES[Status.CONVERGED], resid
 
 
-def _result(prob: _Problem, sol, ok, msg, resid, steps, n_out=201) -> EKTResult:
+def _result(prob: _Problem, sol, status: Status, msg, resid, steps, n_out=201) -> EKTResult:
+    ok = status == Status.CONVERGED
     H = prob.H
     common = dict(e=prob.e, psi=prob.psi, nu_mean=prob.nu_mean, H=H, bc=prob.wall.kind,
                   g0=prob.g0, half=prob.half, residual=resid, steps=steps)
     if sol is None:
         empty = np.full(n_out, np.nan)
         return EKTResult(np.linspace(0, H, n_out), empty, empty, empty, empty, np.nan, np.nan,
-                         np.nan, np.nan, False, 1, msg, **common)
+                         np.nan, np.nan, False, status, msg, **common)
     p, s = prob.stresses(sol.p)
     if prob.half:
         yh = np.linspace(0.0, H / 2.0, (n_out + 1) // 2)
@@ -209,11 +263,8 @@ def _result(prob: _Problem, sol, ok, msg, resid, steps, n_out=201) -> EKTResult:
     _, t = prob.closures(nu)
     T = p / t["f1"]
     u_w, Q_w = prob.wall_values(sol.y[1, 0], p, s)
-    res = EKTResult(y, nu, Y[0], T, Y[2] * prob.q_scale, float(p), float(s), u_w, Q_w, ok,
-                    0 if ok else 1, msg, **common)
-    res.extra["sol"] = sol
-    res.extra["problem"] = prob
-    return res
+    return EKTResult(y, nu, Y[0], T, Y[2] * prob.q_scale, float(p), float(s), u_w, Q_w, ok,
+                     status, msg, **common, _sol=sol, _problem=prob)
 
 
 def solve(e: float, psi: float, nu_mean: float, H: float = 18.0, bc: str = "richman",
@@ -233,15 +284,18 @@ def solve(e: float, psi: float, nu_mean: float, H: float = 18.0, bc: str = "rich
         raise ValueError(f"psi = {psi} is outside the allowed range (0, pi/2)")
     if not 0.0 < nu_mean < NU_RCP - NU_GAP:
         raise ValueError(f"nu_mean = {nu_mean} is outside the allowed range (0, {NU_RCP - NU_GAP})")
+    for name, value in (("e", e), ("psi", psi), ("nu_mean", nu_mean), ("H", H)):
+        if not np.isfinite(value):
+            raise ValueError(f"{name} = {value} must be a finite number")
     if H <= 0:
-        raise ValueError(f"H = {H} must be positive")
+        raise ValueError(f"H = {H} is outside the allowed range (0, inf) d")
     wall = WallCondition(bc, a, b)
     prob = _Problem(e, psi, nu_mean, H, wall, g0, smooth, half)
     sol, steps = None, 0
-    if guess is not None and guess.success and "sol" in guess.extra and guess.half == half \
+    if guess is not None and guess.success and guess._sol is not None and guess.half == half \
             and guess.H == H:
-        g = guess.extra["sol"]
-        gp = guess.extra["problem"]
+        g = guess._sol
+        gp = guess._problem
         P = np.array([np.log(guess.p / prob.p0), np.log(guess.s / prob.s0)])
         Y = g.y.copy()
         Y[2] *= gp.q_scale / prob.q_scale
@@ -251,23 +305,29 @@ def solve(e: float, psi: float, nu_mean: float, H: float = 18.0, bc: str = "rich
         sol, k = _continue_lambda(prob, x, Y, P, tol, max_nodes)
         steps += k
     if sol is None and abs(e - E_START) > 1e-12:
+        first_failure = getattr(prob, "last_failure", None)
         sol, k = _continue_e(e, psi, nu_mean, H, wall, g0, smooth, half, tol, nodes, max_nodes,
                              prob)
         steps += k
+        if sol is None and first_failure:
+            prob.last_failure = first_failure + "; the continuation in e failed too"
     prob.lam = 1.0  # every path above ends at full-strength wall conditions
-    ok, msg, resid = _check(prob, sol, tol)
-    return _result(prob, sol, ok, msg, resid, steps)
+    status, msg, resid = _check(prob, sol, tol)
+    return _result(prob, sol, status, msg, resid, steps)
 
 
-def _continue_e(e, psi, nu_mean, H, wall, g0, smooth, half, tol, nodes, max_nodes, target):
-    """Solve at E_START, then walk e to the target, each solve starting from the last."""
+def _continue_e(e, psi, nu_mean, H, wall, g0, smooth, half, tol, nodes, max_nodes, target,
+                max_steps: int = 200):
+    """Solve at E_START, then walk e to the target, each solve starting from the last.
+    Returns (solution at exactly e, steps), or (None, steps) if it did not get there: a
+    solution for another e is never handed back."""
     prob = _Problem(E_START, psi, nu_mean, H, wall, g0, smooth, half)
     x, Y, P = prob.uniform_guess(nodes)
     sol, steps = _continue_lambda(prob, x, Y, P, tol, max_nodes)
     if sol is None:
         return None, steps
     cur, de = E_START, 0.05
-    while abs(cur - e) > 1e-12 and steps < 200:
+    while abs(cur - e) > 1e-12 and steps < max_steps:
         trial = cur + np.sign(e - cur) * min(de, abs(e - cur))
         nxt = _Problem(trial, psi, nu_mean, H, wall, g0, smooth, half)
         Yt = sol.y.copy()
@@ -283,7 +343,8 @@ def _continue_e(e, psi, nu_mean, H, wall, g0, smooth, half, tol, nodes, max_node
             de *= 0.5
             if de < 1e-3:
                 return None, steps
-    # hand the final solution over to the caller's problem object (same parameters)
+    if abs(cur - e) > 1e-12:
+        return None, steps  # ran out of steps short of e
     return sol, steps
 
 

@@ -4,31 +4,21 @@ the profiles (.npz, .csv) and a figure.  Needs no Taichi."""
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
 
-import numpy as np
-
 from .angles import angle_arg
 from .boundary import BC_KINDS
 from .bvp import solve, sweep_e
 from .closures import G0_KINDS
+from .files import write_json, write_table
 
 
 def write_result(base: str, r, header: dict) -> None:
-    """base.csv (one JSON header line, then y,nu,u,T,Q) and base.npz."""
-    cols = {"y": r.y, "nu": r.nu, "u": r.u, "T": r.T, "Q": r.Q}
-    os.makedirs(os.path.dirname(os.path.abspath(base)), exist_ok=True)
-    tmp = base + ".csv.tmp"
-    with open(tmp, "w") as fh:
-        fh.write("# " + json.dumps(header) + "\n" + ",".join(cols) + "\n")
-        for row in np.column_stack(list(cols.values())):
-            fh.write(",".join(f"{v:.10g}" for v in row) + "\n")
-    os.replace(tmp, base + ".csv")
-    np.savez(base + ".npz", header=json.dumps(header), **cols)
+    """base.csv (one JSON header line, then y,nu,u,T,Q) and base.npz, atomically."""
+    write_table(base, {"y": r.y, "nu": r.nu, "u": r.u, "T": r.T, "Q": r.Q}, header)
 
 
 def summary(r) -> dict:
@@ -79,10 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(summary(r))
         state = "ok" if r.success else f"FAILED ({r.message})"
         print(f"e = {r.e:g}: {state}; s/p = {r.s_over_p:.4f}, p = {r.p:.4g}, u_w = {r.u_w:.4f}")
-    with open(os.path.join(args.out, "ekt_summary.json"), "w") as fh:
-        json.dump(rows, fh, indent=2)
+    write_json(os.path.join(args.out, "ekt_summary.json"), rows)
     if not args.no_figure:
-        from render.plots import plot_ekt
+        from .plots import plot_ekt
 
         plot_ekt(os.path.join(args.out, "ekt_profiles.png"), results)
     print(f"{len(results)} case(s) in {time.perf_counter() - t0:.2f} s; outputs in {args.out}")

@@ -21,11 +21,13 @@ FPS = 20
 
 
 def write_png_atomic(path: str, img: np.ndarray) -> None:
+    """A PNG written atomically (ekt.files.atomic_open: the viewer never reads half a frame)."""
     import imageio.v3 as iio
 
-    tmp = os.path.join(os.path.dirname(os.path.abspath(path)), "." + os.path.basename(path) + ".tmp")
-    iio.imwrite(tmp, img, extension=".png", compress_level=1)  # fast; latest.png is a preview
-    os.replace(tmp, path)
+    from ekt.files import atomic_open
+
+    with atomic_open(path, "wb") as fh:
+        iio.imwrite(fh, img, extension=".png", compress_level=1)  # fast; latest.png is a preview
 
 
 class MovieWriter:

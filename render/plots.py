@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import os
-
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from ekt.files import save_figure  # noqa: E402
+from ekt.plots import plot_ekt  # noqa: E402,F401  (the EKT figure lives with the theory)
 
 
 def plot_run(path: str, profile: dict, x: np.ndarray, v: np.ndarray, scene) -> None:
@@ -36,32 +37,7 @@ def plot_run(path: str, profile: dict, x: np.ndarray, v: np.ndarray, scene) -> N
     axes[2].set(title="mean velocity")
     axes[3].set(title="granular temperature")
     fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-
-
-def plot_ekt(path: str, results) -> None:
-    """Profiles of nu, u and T across the gap for a list of EKT results (one curve each)."""
-    fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), sharey=True)
-    for r in results:
-        if not r.success:
-            continue
-        label = f"e = {r.e:g} ({r.bc})"
-        axes[0].plot(r.nu, r.y, label=label)
-        axes[1].plot(r.u, r.y)
-        axes[2].plot(r.T, r.y)
-    axes[0].axvline(0.49, ls="--", c="0.6", lw=0.8)
-    axes[0].set(xlabel=r"$\nu$", ylabel="y / d", title="volume fraction")
-    axes[1].set(xlabel="u / V", title="velocity")
-    axes[2].set(xlabel="T / V$^2$", title="temperature", xscale="log")
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 def plot_profiles(path: str, profile: dict, h: float, ekt=None, label: str = "DEM") -> None:
@@ -102,8 +78,5 @@ def plot_temperature_history(path: str, time: np.ndarray, temperature: np.ndarra
 
 
 def _save(fig, path: str) -> None:
-    tmp = path + ".tmp.png"
     fig.tight_layout()
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)

@@ -17,42 +17,21 @@ import os
 import platform
 import tempfile
 import time
-from contextlib import contextmanager
 
 import numpy as np
 
-TMP_PREFIX = ".tmp-"
-"""Prefix of the temporary files of :func:`atomic_open` (a killed writer may leave one)."""
+from ekt.files import (  # noqa: F401  (the one atomic writer; re-exported for our callers)
+    TMP_PREFIX,
+    _jsonable,
+    _umask,
+    atomic_open,
+    write_json,
+    write_table,
+)
 
 
 class StateFileError(ValueError):
     """A state file (checkpoint, final state) is missing, truncated, foreign or inconsistent."""
-
-
-@contextmanager
-def atomic_open(path: str, mode: str = "w", newline: str | None = None):
-    """Open a temporary file beside ``path``; on success it replaces ``path`` in one step.
-    The file gets the permissions the umask gives a new file (mkstemp alone gives 0600)."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.basename(path))
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, mode, **({} if "b" in mode else {"newline": newline})) as fh:
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def remove_stale_temporaries(folder: str) -> list[str]:
@@ -88,26 +67,15 @@ def check_writable_folder(path: str, what: str) -> None:
                                 f"{exc.strerror or exc}") from exc
 
 
-def write_json(path: str, data: dict) -> None:
-    with atomic_open(path) as fh:
-        json.dump(data, fh, indent=2, sort_keys=False, default=_jsonable)
-        fh.write("\n")
-
-
-def _jsonable(obj):
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
-
-
 def write_state(path: str, state: dict, meta: dict) -> None:
     """Save a state dict (see module doc) with a JSON ``meta`` string."""
     with atomic_open(path, "wb") as fh:
         np.savez(fh, meta=json.dumps(meta, default=_jsonable), **state)
+
+
+def write_profile(path_base: str, columns: dict[str, np.ndarray], header: dict) -> None:
+    """Write ``path_base``.csv (with a ``# {json}`` header line) and ``path_base``.npz."""
+    write_table(path_base, columns, header)
 
 
 def read_state(path: str, meta_only: bool = False) -> tuple[dict, dict]:
@@ -177,19 +145,6 @@ def read_xyz(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     species = np.array([r[0] for r in rows])
     vals = np.array([[float(t) for t in r[1:7]] for r in rows]).reshape(n, 6)
     return species, vals[:, :3], vals[:, 3:], comment
-
-
-def write_profile(path_base: str, columns: dict[str, np.ndarray], header: dict) -> None:
-    """Write ``path_base``.csv (with ``# key: value`` header lines) and ``path_base``.npz."""
-    names = list(columns)
-    table = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
-    with atomic_open(path_base + ".csv") as fh:
-        fh.write("# " + json.dumps(header, default=_jsonable) + "\n")
-        fh.write(",".join(names) + "\n")
-        for row in table:
-            fh.write(",".join(f"{val:.10g}" for val in row) + "\n")
-    with atomic_open(path_base + ".npz", "wb") as fh:
-        np.savez(fh, header=json.dumps(header, default=_jsonable), **columns)
 
 
 def machine_info() -> dict:

@@ -131,14 +131,8 @@ def test_neutral_walls_give_the_uniform_simple_shear_solution(e, psi):
 
 
 def ode_residual(r):
-    """Largest |y' - f(y)| of the returned spline at many points, relative to the solution's
-    scale: an independent check of the ODEs the solver claims to solve."""
-    sol, prob = r.extra["sol"], r.extra["problem"]
-    x = np.linspace(0, prob.length, 1000)
-    d = sol.sol(x, 1)
-    f = prob.rhs(x, sol.sol(x), sol.p)
-    scale = np.abs(sol.y).max(axis=1, keepdims=True) / prob.length + 1e-12
-    return float(np.max(np.abs(d - f) / scale))
+    """Largest |y' - f(y)| of the returned spline (EKTResult.ode_residual)."""
+    return r.ode_residual()
 
 
 @pytest.mark.parametrize("bc", ["richman", "corrected"])
@@ -225,3 +219,36 @@ def test_cli_writes_profiles_and_figure(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "ekt", "--e", "1.5"], capture_output=True,
                          text=True, timeout=300)
     assert bad.returncode == 2 and "(0, 1)" in bad.stderr
+
+
+def test_status_is_an_enum_with_messages_and_extra_holds_plain_data():
+    from ekt.bvp import MESSAGES, Status
+
+    ok = solve(0.7, math.pi / 5, 0.45, 18.0, bc="corrected")
+    assert ok.status is Status.CONVERGED and ok.message == MESSAGES[Status.CONVERGED]
+    assert all(isinstance(v, (int, float, str)) for v in ok.extra.values())
+    bad = solve(0.7, math.pi / 5, 0.45, 18.0, bc="corrected", max_nodes=5)
+    assert bad.status is Status.NOT_CONVERGED and not bad.success
+    assert bad.message.startswith(MESSAGES[Status.NOT_CONVERGED])
+    assert "solve_bvp" in bad.message  # scipy's own reason is kept
+    assert math.isnan(bad.ode_residual())
+
+
+@pytest.mark.parametrize("H", [float("nan"), float("inf"), -1.0, 0.0])
+def test_a_gap_that_is_not_a_positive_number_is_refused(H):
+    with pytest.raises(ValueError, match="H = "):
+        solve(0.7, math.pi / 5, 0.45, H)
+
+
+def test_the_e_continuation_never_hands_back_another_e():
+    from ekt.boundary import WallCondition
+    from ekt.bvp import _continue_e, _Problem
+
+    wall = WallCondition("corrected", 7.3, 8.6)
+    target = _Problem(0.5, math.pi / 5, 0.45, 18.0, wall, "paper", 0.0, False)
+    sol, steps = _continue_e(0.5, math.pi / 5, 0.45, 18.0, wall, "paper", 0.0, False, 1e-6,
+                             101, 20000, target, max_steps=3)
+    assert sol is None and steps <= 3  # 0.9 -> 0.5 takes more than 3 steps: no solution
+    sol, _ = _continue_e(0.5, math.pi / 5, 0.45, 18.0, wall, "paper", 0.0, False, 1e-6, 101,
+                         20000, target)
+    assert sol is not None and sol.success
