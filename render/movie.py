@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import glob
 import os
 import threading
 
@@ -97,27 +96,18 @@ class LiveViewer:
         self.movie.close()
 
 
-def snapshot_files(run_dir: str) -> list[str]:
-    return sorted(glob.glob(os.path.join(run_dir, "snapshots", "frame_*.xyz")))
-
-
 def movie_from_snapshots(run_dir: str, out: str, view: str = "side", coloring: str = "vx",
                          width: int = 1280, height: int = 720, fps: int = FPS) -> int:
     """Render every saved snapshot of ``run_dir`` into the MP4 ``out``; returns the frame count."""
-    from taichi_shear.io import read_state, read_xyz
-    from taichi_shear.scenes import Scene
+    from taichi_shear.folder import RunFolder
+    from taichi_shear.io import read_xyz
 
-    files = snapshot_files(run_dir)
+    folder = RunFolder(run_dir)
+    files = folder.snapshots()
     if not files:
         raise FileNotFoundError(f"no snapshots in {run_dir}/snapshots (run with "
                                 f"--snapshot_every N to save them)")
-    state, meta = read_state(os.path.join(run_dir, "final_state.npz"))
-    sm = meta["scene"]
-    n_flow = int(state["n_flow"])
-    scene = Scene(sm["name"], tuple(sm["box"]), sm["y_lo"], sm["y_hi"], False, True, state["x"],
-                  state["v"], n_flow, state["wall_id"], sm["accessible_volume"],
-                  info={k: sm[k] for k in ("H", "wall_speed") if k in sm})
-    renderer = Renderer(scene, width, height)
+    renderer = Renderer(folder.scene(), width, height)
     writer = MovieWriter(out, fps)
     try:
         for f in files:

@@ -2,17 +2,41 @@
 
 Importing the package neither initialises Taichi nor allocates fields; :class:`Simulation` (or
 :func:`taichi_shear.backend.init`) does, once, with the user's backend.
+
+The names a simulation script needs (README, "Scripts"; examples/script_api.py):
+
+* :class:`Params` (with :func:`load_toml`, :class:`ParameterError`): every parameter, validated;
+* :class:`Simulation`: one run; ``advance(steps)``, ``attach(every, observer)``, ``snapshot()``;
+* :class:`Measurements`: the shear cell's time series and profiles, an observer;
+* :class:`LiveViewer`: live frames (latest.png and an MP4), an observer;
+* :class:`Job` / :func:`run_job`: a whole run as the command line does it (measurements,
+  checkpoints, every output file);
+* :class:`RunFolder`: read a run's folder (summary, profile, series, states, scene, snapshots).
 """
 
 __version__ = "0.1.0"
 
 from .params import ParameterError, Params, load_toml  # noqa: E402,F401
 
+_LAZY = {
+    # these import Taichi kernels (or the renderer): loaded on first use only
+    "Simulation": ("taichi_shear.simulation", "Simulation"),
+    "SimulationError": ("taichi_shear.simulation", "SimulationError"),
+    "RunInterrupted": ("taichi_shear.simulation", "RunInterrupted"),
+    "Measurements": ("taichi_shear.observers", "Measurements"),
+    "Job": ("taichi_shear.runner", "Job"),
+    "run_job": ("taichi_shear.runner", "run_job"),
+    "RunFolder": ("taichi_shear.folder", "RunFolder"),
+    "LiveViewer": ("render.movie", "LiveViewer"),
+}
+
+__all__ = ["Params", "ParameterError", "load_toml", *_LAZY]
+
 
 def __getattr__(name):
-    # the driver imports Taichi kernels; load it on first use only
-    if name in ("Simulation", "SimulationError"):
-        from . import simulation
+    if name in _LAZY:
+        import importlib
 
-        return getattr(simulation, name)
-    raise AttributeError(name)
+        mod, attr = _LAZY[name]
+        return getattr(importlib.import_module(mod), attr)
+    raise AttributeError(f"module 'taichi_shear' has no attribute {name!r}")

@@ -158,7 +158,7 @@ def cmd_movie(argv: list[str]) -> int:
     try:
         n = movie_from_snapshots(args.run_dir, out, args.view, args.color, width, height,
                                  args.fps)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, StateFileError) as exc:
         print(f"taichi-shear movie: error: {exc}", file=sys.stderr)
         return 2
     print(f"{n} frames written to {out}")
@@ -174,19 +174,17 @@ def cmd_plot(argv: list[str]) -> int:
                          "e, psi, H and measured mean volume fraction")
     ap.add_argument("--out", default=None, help="PNG path (default RUN_DIR/profiles_ekt.png)")
     args = ap.parse_args(argv)
-    import json
-
     import numpy as np
 
     from render.plots import plot_profiles
 
-    path = os.path.join(args.run_dir, "profile.npz")
-    if not os.path.exists(path):
+    from .folder import RunFolder
+
+    table = RunFolder(args.run_dir).table("profile") if os.path.isdir(args.run_dir) else None
+    if table is None:
         print(f"taichi-shear plot: error: no profile.npz in {args.run_dir}", file=sys.stderr)
         return 2
-    with np.load(path) as z:
-        prof = {k: z[k] for k in z.files if k != "header"}
-        meta = json.loads(str(z["header"]))
+    prof, meta = table
     h = meta["scene"]["H"]
     ekt_result = None
     if args.ekt:

@@ -54,6 +54,22 @@ class Scene:
     def n_wall(self) -> int:
         return len(self.x) - self.n_flow
 
+    @classmethod
+    def from_meta(cls, scene_meta: dict, state: dict) -> Scene:
+        """The scene of a saved run: ``scene_meta`` is the ``scene`` entry of a state file's or
+        summary's meta, ``state`` its arrays (x, v, n_flow, wall_id).  Files written before
+        ``periodic_y`` and ``flat_walls`` were recorded get the values of their scene kind."""
+        name = scene_meta["name"]
+        info_keys = set(scene_meta) - {"name", "n_flow", "n_wall", "box", "y_lo", "y_hi",
+                                       "accessible_volume", "mean_volume_fraction",
+                                       "periodic_y", "flat_walls"}
+        return cls(name, tuple(scene_meta["box"]), scene_meta["y_lo"], scene_meta["y_hi"],
+                   bool(scene_meta.get("periodic_y", name == "box")),
+                   bool(scene_meta.get("flat_walls", name == "shear")),
+                   np.asarray(state["x"]), np.asarray(state["v"]), int(state["n_flow"]),
+                   np.asarray(state["wall_id"]), scene_meta["accessible_volume"],
+                   info={k: scene_meta[k] for k in info_keys})
+
     @property
     def mean_volume_fraction(self) -> float:
         """Flowing-sphere volume over the accessible volume."""

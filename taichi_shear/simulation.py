@@ -218,6 +218,11 @@ class Simulation:
         return min((every - step % every for every, _ in self.observers), default=10**18)
 
     # ------------------------------------------------------------------ running
+    def advance(self, steps: int) -> dict:
+        """Advance exactly ``steps`` steps (observers called on their triggers); returns the
+        timing summary.  The same as :meth:`run` with a step count."""
+        return self.run(int(steps))
+
     def run(self, steps: int | None = None) -> dict:
         """Advance ``steps`` steps (default run.steps). Returns the timing summary."""
         steps = self.params.run.steps if steps is None else int(steps)
@@ -290,7 +295,8 @@ class Simulation:
             "params": self.params.to_dict(),
             "contact": self.contact,
             "scene": {"name": sc.name, "n_flow": sc.n_flow, "n_wall": sc.n_wall, "box": sc.box,
-                      "y_lo": sc.y_lo, "y_hi": sc.y_hi,
+                      "y_lo": sc.y_lo, "y_hi": sc.y_hi, "periodic_y": sc.periodic_y,
+                      "flat_walls": sc.flat_walls,
                       "accessible_volume": sc.accessible_volume,
                       "mean_volume_fraction": sc.mean_volume_fraction, **sc.info},
             "backend": self.backend,

@@ -155,3 +155,23 @@ def test_movies_quick(quick_results):
     for name in ("trapped_psi3.mp4", "s_shape_psi5.mp4"):
         frames = iio.imread(out / name)  # (frames, height, width, 3)
         assert frames.shape[0] == 4 and frames.shape[1] == 270 and frames.std() > 10
+
+
+def test_script_api_example(tmp_path):
+    """The README's script: by hand (Simulation + Measurements + LiveViewer + an observer of
+    its own) and as a job read back through RunFolder; the two runs are the same trajectory,
+    so they must measure the same mean temperature (to the 4 digits printed)."""
+    r = subprocess.run([sys.executable, os.path.join(EXAMPLES, "script_api.py"), "--steps",
+                        "6000", "--out", str(tmp_path)], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    by_hand = r.stdout.split("by hand: ")[1]
+    job = r.stdout.split("as a job: ")[1]
+    assert "6000 steps" in by_hand and "6 samples of our own observer" in by_hand
+    assert job.startswith("done, 6000 steps") and "scene 300 spheres" in job
+    assert (tmp_path / "by_hand" / "latest.png").stat().st_size > 1000
+    import json
+
+    summary = json.loads((tmp_path / "job" / "summary.json").read_text())
+    t_hand = float(by_hand.split("mean T ")[1].split()[0])
+    assert t_hand == pytest.approx(summary["measurements"]["T"], rel=1e-3)  # printed to 4 digits

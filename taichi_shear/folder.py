@@ -1,0 +1,83 @@
+"""Reading a run's output folder: :class:`RunFolder`, used by ``taichi-shear movie``, ``plot``,
+``view`` and scripts, so that no caller parses the files by hand.
+
+Everything here only reads, and every file it reads was written atomically by the run, so a
+folder can be read while its run goes on.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+import numpy as np
+
+from . import io
+from .scenes import Scene
+
+
+class RunFolder:
+    """A run's folder: ``summary`` (dict or None while the run goes on), ``live`` (live.json or
+    None), and readers of its tables, states, scene and snapshots."""
+
+    def __init__(self, path: str):
+        if not os.path.isdir(path):
+            raise FileNotFoundError(f"{path!r} is not a run folder")
+        self.path = path
+        self.summary = self._json("summary.json")
+        self.live = self._json("live.json")
+
+    def file(self, name: str) -> str:
+        return os.path.join(self.path, name)
+
+    def _json(self, name: str):
+        try:
+            with open(self.file(name)) as fh:
+                return json.load(fh)
+        except (OSError, ValueError):
+            return None
+
+    @property
+    def state(self) -> str:
+        """"done", "running", "stopped", "failed" (from live.json) or "unknown"."""
+        if self.live and self.live.get("state"):
+            return self.live["state"]
+        return "done" if self.summary else "unknown"
+
+    @property
+    def params(self) -> dict:
+        """The run's parameters (sections of dicts), from its summary or checkpoint."""
+        if self.summary:
+            return self.summary["params"]
+        return io.read_state(self.file("checkpoint.npz"), meta_only=True)[1]["params"]
+
+    def table(self, name: str) -> tuple[dict, dict] | None:
+        """(columns, header) of ``name``.npz (``profile``, ``timeseries``), or None if absent."""
+        path = self.file(name + ".npz")
+        if not os.path.exists(path):
+            return None
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["header"])) if "header" in z.files else {}
+            return {k: z[k] for k in z.files if k != "header"}, header
+
+    def profile(self) -> dict | None:
+        t = self.table("profile")
+        return t[0] if t else None
+
+    def series(self) -> dict | None:
+        t = self.table("timeseries")
+        return t[0] if t else None
+
+    def final_state(self) -> tuple[dict, dict]:
+        """(arrays, meta) of final_state.npz (io.StateFileError if absent or unreadable)."""
+        return io.read_state(self.file("final_state.npz"))
+
+    def scene(self) -> Scene:
+        """The run's scene, as it was at its end (Scene.from_meta)."""
+        state, meta = self.final_state()
+        return Scene.from_meta(meta["scene"], state)
+
+    def snapshots(self) -> list[str]:
+        """The extended-XYZ snapshot files, in step order."""
+        return sorted(glob.glob(os.path.join(self.path, "snapshots", "frame_*.xyz")))
