@@ -35,6 +35,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
+from .folder import RunFolder
 from .status import LIVE, PROFILE_KEYS, SERIES_POINTS
 
 FILE_TYPES = {".png": "image/png", ".json": "application/json", ".csv": "text/csv",
@@ -77,23 +78,14 @@ def _read_json(path: str):
         return None
 
 
-def _npz_columns(path: str, keys=None) -> dict | None:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files if k != "header" and (keys is None or
-                                                                   k.split("_err")[0] in keys)}
-    except (OSError, ValueError):
-        return None
-
-
 def _clean(values) -> list:
     return [float(v) if math.isfinite(float(v)) else None for v in np.asarray(values).ravel()]
 
 
 def run_report(folder: str, ekt_cache: dict | None = None) -> dict:
     """What the page shows of one run folder: state, progress, series, profile, EKT, frame."""
-    live = _read_json(os.path.join(folder, LIVE)) or {}
-    summary = _read_json(os.path.join(folder, "summary.json"))
+    run = RunFolder(folder)
+    live, summary = run.live or {}, run.summary
     ended = summary is not None and live.get("state") in (None, "done")
     rep = {"state": live.get("state") or ("done" if summary else "unknown"),
            "step": live.get("step"), "target": live.get("target"), "time": live.get("time"),
@@ -110,14 +102,15 @@ def run_report(folder: str, ekt_cache: dict | None = None) -> dict:
         rep["params"] = {"kind": sc.get("name"), "e": p.get("contact", {}).get("e"),
                          "e_wall": summary.get("contact", {}).get("e_wall"),
                          "psi": sc.get("psi"), "H": sc.get("H"), "n": sc.get("n_flow")}
-        series = _npz_columns(os.path.join(folder, "timeseries.npz"))
+        series = run.series()
         if series:
             n = len(series["step"])
             idx = np.unique(np.linspace(0, n - 1, min(n, SERIES_POINTS)).astype(int)) \
                 if n else []
             rep["series"] = {k: _clean(v[idx]) for k, v in series.items()}
-        prof = _npz_columns(os.path.join(folder, "profile.npz"), PROFILE_KEYS)
-        rep["profile"] = {k: _clean(v) for k, v in prof.items()} if prof else None
+        prof = run.profile()
+        rep["profile"] = ({k: _clean(v) for k, v in prof.items()
+                           if k.split("_err")[0] in PROFILE_KEYS} if prof else None)
     frame = "latest.png" if os.path.exists(os.path.join(folder, "latest.png")) else \
         "profile.png" if os.path.exists(os.path.join(folder, "profile.png")) else None
     rep["frame"] = frame
