@@ -22,8 +22,7 @@ import math
 
 import taichi as ti
 
-SPHERE_MASS = math.pi / 6.0
-"""Mass of a sphere of diameter 1 and density 1 (rho_p d^3)."""
+from .units import SPHERE_MASS  # noqa: F401  (re-exported: the mass every module uses)
 
 PAIR_REDUCED_MASS = SPHERE_MASS / 2.0
 """Reduced mass of two equal flowing spheres."""
@@ -72,6 +71,17 @@ def stable_dt_bound(kn: float) -> float:
     """
     w_max = math.sqrt(MAX_CONTACTS * kn / PAIR_REDUCED_MASS)
     return 2.0 / w_max
+
+
+def normal_force_np(delta, vn, kn: float, gamma):
+    """NumPy twin of :func:`normal_force` (the same expression, for measurements and checks):
+    arrays of overlaps delta (d) and normal velocities vn (V); gamma a number or an array."""
+    return kn * delta - gamma * vn
+
+
+def elastic_energy_np(delta, kn: float):
+    """Energy stored in the spring of each contact of overlap delta >= 0 (rho_p d^3 V^2)."""
+    return 0.5 * kn * delta**2
 
 
 @ti.func

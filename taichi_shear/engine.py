@@ -55,6 +55,7 @@ import taichi as ti
 from .contact import SPHERE_MASS, normal_force
 from .neighbors import NeighborList
 from .space import displacement, wrap_position
+from .units import DIAMETER, RADIUS
 
 # status codes written by the guards (0 = running normally)
 OK = 0
@@ -121,8 +122,8 @@ class Engine:
         self.skin, self.max_overlap = float(skin), float(max_overlap)
         self.half_skin = 0.5 * self.skin
         self.inv_mass = 1.0 / SPHERE_MASS
-        self.sigma = 1.0  # contact distance of two unit spheres (d)
-        self.radius = 0.5
+        self.sigma = DIAMETER  # contact distance of two spheres (d)
+        self.radius = RADIUS
         self.huge = 1e30  # |x| beyond this (or NaN, which fails every comparison) is a blow-up
         self.periodic_y = bool(scene.periodic_y)
         self.flat_walls = bool(scene.flat_walls)

@@ -19,9 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SPHERE_VOLUME = np.pi / 6.0
-SPHERE_MASS = np.pi / 6.0
-RADIUS = 0.5
+from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME  # noqa: F401,E402
 
 
 def slice_edges(h: float, nslices: int) -> np.ndarray:
@@ -141,6 +139,7 @@ def contact_list(x_all: np.ndarray, v_all: np.ndarray, n_flow: int, box, periodi
     (r_ij (m, 3), f_ij (m, 3) force on i, y_i, y_j), the dashpot taken with the snapshot's
     velocities.  ``pairs`` = candidate (i, j) arrays (e.g. the engine's list); default: a k-d
     tree search (:func:`candidate_pairs`)."""
+    from .contact import normal_force_np
     from .space import displacement_np
 
     i, j = pairs if pairs is not None else candidate_pairs(x_all, n_flow, box, periodic_y)
@@ -151,7 +150,7 @@ def contact_list(x_all: np.ndarray, v_all: np.ndarray, n_flow: int, box, periodi
     n = d / r[:, None]
     vn = np.einsum("ij,ij->i", v_all[i] - v_all[j], n)
     gamma = np.where(j < n_flow, gamma_pp, gamma_wall)
-    fmag = kn * (1.0 - r) - gamma * vn
+    fmag = normal_force_np(1.0 - r, vn, kn, gamma)
     return d, fmag[:, None] * n, x_all[i, 1], x_all[i, 1] - d[:, 1]
 
 

@@ -9,11 +9,10 @@ Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoi
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from . import measure as M
+from .units import SPHERE_VOLUME
 
 SERIES = ("step", "time", "T", "p_bottom", "p_top", "s_bottom", "s_top", "trapped_bottom",
           "trapped_top")
@@ -46,7 +45,7 @@ class Measurements:
         self.wall_speed = sc.info.get("wall_speed", 1.0)
         # Eq. (27)'s reference: the mean of the 0 <= y <= H profile if no sphere sank below
         # y = 0 or rose above H (every sphere's whole volume inside the slices), N pi/6 / (H A)
-        self.nu_untrapped = self.n_flow * math.pi / 6.0 / (self.h * self.area)
+        self.nu_untrapped = self.n_flow * SPHERE_VOLUME / (self.h * self.area)
         self.series = {k: [] for k in SERIES}
         self.profiles = {k: [] for k in PROFILE_FIELDS}
         self.profile_steps: list[int] = []

@@ -22,6 +22,7 @@ from typing import Any
 from ekt.angles import pi_fraction
 
 from . import contact as C
+from .units import SPHERE_VOLUME
 
 
 class ParameterError(ValueError):
@@ -367,12 +368,12 @@ class Params:
         elif s.kind == "box":
             if s.n < 1:
                 raise ParameterError("scene.n = 0 is outside the allowed range [1, ...] for a box")
-            side = (s.n * math.pi / 6 / s.phi) ** (1 / 3)
+            side = (s.n * SPHERE_VOLUME / s.phi) ** (1 / 3)
             if side < 3 * r_list:
                 raise ParameterError(
                     f"scene.n = {s.n} at scene.phi = {s.phi:g} makes a box of side {side:.3g}, "
                     f"below 3 neighbour-list radii ({3 * r_list:g}); allowed: scene.n >= "
-                    f"{math.ceil((3 * r_list) ** 3 * s.phi / (math.pi / 6))}")
+                    f"{math.ceil((3 * r_list) ** 3 * s.phi / SPHERE_VOLUME)}")
             cap = scenes.lattice_capacity(side, side, side, True)
             if s.n > cap:
                 raise ParameterError(

@@ -21,8 +21,8 @@ import numpy as np
 
 from . import walls as W
 from .space import displacement_np
+from .units import SPHERE_VOLUME  # noqa: E402,F401
 
-SPHERE_VOLUME = math.pi / 6.0
 """Volume of a sphere of diameter 1 (d^3)."""
 
 MAX_JITTER = 0.1

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import SPHERE_MASS
+from .contact import SPHERE_MASS, elastic_energy_np
 from .params import Params
 from .simulation import Simulation
 from .space import displacement_np
@@ -21,7 +21,7 @@ def total_energy(sim) -> tuple[float, float]:
         d = displacement_np(x[i], x[i + 1:], sim.scene.box, sim.scene.periodic_y)
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
         delta = np.clip(1.0 - r, 0.0, None)
-        pe += 0.5 * sim.params.contact.kn * float(np.sum(delta**2))
+        pe += float(np.sum(elastic_energy_np(delta, sim.params.contact.kn)))
     return ke + pe, pe
 
 

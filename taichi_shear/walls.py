@@ -25,8 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-WALL_SPHERE_DIAMETER = 1.0
-FLOW_SPHERE_DIAMETER = 1.0
+from .units import DIAMETER
+
+WALL_SPHERE_DIAMETER = DIAMETER
+FLOW_SPHERE_DIAMETER = DIAMETER
 
 
 @dataclass(frozen=True)
