@@ -141,7 +141,7 @@ class Engine:
         self.acc_good = ti.Vector.field(3, dtype, max(1, self.n_flow))
         self.steps_good = ti.field(ti.i64, ())
         # force of the flowing spheres on each wall (0 bottom, 1 top), summed over the steps
-        # since the last take_wall_forces(): the time average gives the wall stresses
+        # since the run began (reset_wall_sums, the driver's): observers read differences
         self.wall_force = ti.Vector.field(3, ti.f64, 2)
         self.wall_good = ti.Vector.field(3, ti.f64, 2)  # wall_force at the last keep_good
         self.wall_steps0 = 0
@@ -766,14 +766,17 @@ class Engine:
         keep = j > i
         return i[keep], j[keep]
 
-    def take_wall_forces(self) -> tuple[np.ndarray, int]:
+    def wall_sums(self) -> tuple[np.ndarray, int]:
         """(summed force (2, 3) of the flowing spheres on the bottom and top walls, number of
-        steps summed), then reset the sums."""
+        steps summed) since the last :meth:`reset_wall_sums`; read only."""
         total = np.empty((2, 3), dtype=np.float64)
-        self._take_wall(total)
-        step = int(self.steps[None])
-        steps, self.wall_steps0 = step - self.wall_steps0, step
-        return total, steps
+        self._read_wall(total)
+        return total, int(self.steps[None]) - self.wall_steps0
+
+    def reset_wall_sums(self) -> None:
+        """Start the wall sums again from zero at this step (the driver's call, at set-up)."""
+        self.wall_force.from_numpy(np.zeros((2, 3)))
+        self.wall_steps0 = int(self.steps[None])
 
     def good_state(self) -> dict:
         """The state saved by the last :meth:`keep_good` as NumPy arrays."""
@@ -808,12 +811,11 @@ class Engine:
             out_j[p] = self.nl.pair_j[p]
 
     @ti.kernel
-    def _take_wall(self, out: ti.types.ndarray()):
+    def _read_wall(self, out: ti.types.ndarray()):
         ti.loop_config(serialize=True)
         for w in range(2):
             for k in ti.static(range(3)):
                 out[w, k] = self.wall_force[w][k]
-            self.wall_force[w] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
 
     def _vectors(self, field, n: int) -> np.ndarray:
         out = np.empty((n, 3), dtype=np.float64 if self.dtype == ti.f64 else np.float32)

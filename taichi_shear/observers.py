@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import measure as M
+from .snapshot import Snapshot
 from .units import SPHERE_VOLUME
 
 SERIES = ("step", "time", "T", "p_bottom", "p_top", "s_bottom", "s_top", "trapped_bottom",
@@ -23,25 +24,30 @@ PROFILE_FIELDS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy
 class Measurements:
     """Time series and slice profiles of a shear-cell run (see module doc).
 
-    nslices: slices across 0 <= y <= H; trap_depth: a sphere whose centre is below y = trap_depth
-    (above H - trap_depth) counts as trapped at the bottom (top) wall; blocks: number of blocks of
-    the block averages.
+    sim: the Simulation it observes (attached every ``series_every`` steps), or None to measure
+    snapshots handed to :meth:`sample` (a saved run's; then give ``scene`` and ``contact``, a
+    ContactParams).  nslices: slices across 0 <= y <= H; trap_depth: a sphere whose centre is
+    below y = trap_depth (above H - trap_depth) counts as trapped at the bottom (top) wall;
+    blocks: number of blocks of the block averages.  Prepare (here) / per sample
+    (:meth:`sample`) / conclude (:meth:`results`); it only reads what it is given.
     """
 
     def __init__(self, sim, nslices: int = 20, series_every: int = 500,
                  profile_every: int = 2000, average_from: int = 0, trap_depth: float = 0.0,
-                 blocks: int = 10):
+                 blocks: int = 10, *, scene=None, contact=None):
         if profile_every % series_every:
             raise ValueError(f"profile_every = {profile_every} must be a multiple of "
                              f"series_every = {series_every}")
-        sc = sim.scene
+        sc = sim.scene if sim is not None else scene
+        contact = sim.params.contact if sim is not None else contact
         self.h, self.lx, self.lz = sc.info["H"], sc.box[0], sc.box[2]
+        self.box = sc.box
         self.area = self.lx * self.lz
         self.n_flow = sc.n_flow
         self.nslices, self.series_every, self.profile_every = nslices, series_every, profile_every
         self.average_from, self.trap_depth, self.blocks = average_from, trap_depth, blocks
-        self.kn = sim.params.contact.kn
-        self.gamma_pp, self.gamma_wall = sim.params.contact.damping()
+        self.kn = contact.kn
+        self.gamma_pp, self.gamma_wall = contact.damping()
         self.wall_speed = sc.info.get("wall_speed", 1.0)
         # Eq. (27)'s reference: the mean of the 0 <= y <= H profile if no sphere sank below
         # y = 0 or rose above H (every sphere's whole volume inside the slices), N pi/6 / (H A)
@@ -52,18 +58,33 @@ class Measurements:
         self.trap_since = np.full(self.n_flow, -1, dtype=np.int64)  # step a sphere got trapped
         self.trap_wall = np.zeros(self.n_flow, dtype=np.int64)
         self.residence: list[tuple[int, int]] = []  # (wall, steps) of finished trappings
-        sim.attach(series_every, self)
-        sim.engine.take_wall_forces()  # start the wall sums at this step
+        self.wall_prev, self.wall_prev_steps = np.zeros((2, 3)), 0
+        if sim is not None:
+            sim.attach(series_every, self)
+            self.wall_prev, self.wall_prev_steps = sim.wall_impulse()  # the interval starts here
 
     # ------------------------------------------------------------------ sampling
     def __call__(self, sim) -> None:
-        x_all, v_all = sim.engine.positions(), sim.engine.velocities()
-        x, v = x_all[: self.n_flow], v_all[: self.n_flow]
         step = sim.step
-        total, nsteps = sim.engine.take_wall_forces()
-        f = total / max(nsteps, 1) / self.area  # mean force per area on each wall
+        profile = step % self.profile_every == 0 and step >= self.average_from
+        self.sample(sim.snapshot(pairs=profile))
+
+    def sample(self, snap: Snapshot) -> None:
+        """Take one sample from a snapshot (of a live run or a saved one): the time series
+        (the wall stresses from the change of the wall sums since the last sample; NaN where the
+        snapshot has none) and, at profile steps from average_from on, the slice profiles."""
+        x_all, v_all = snap.x, snap.v
+        x, v = x_all[: self.n_flow], v_all[: self.n_flow]
+        step = snap.step
+        if snap.wall_sums is not None:
+            total = snap.wall_sums - self.wall_prev
+            nsteps = snap.wall_steps - self.wall_prev_steps
+            self.wall_prev, self.wall_prev_steps = snap.wall_sums, snap.wall_steps
+            f = total / max(nsteps, 1) / self.area  # mean force per area on each wall
+        else:
+            f = np.full((2, 3), np.nan)
         # the flowing spheres push the bottom wall down and drag it along +x; the top oppositely
-        row = {"step": step, "time": sim.time, "T": M.mean_temperature(x, v, self.h),
+        row = {"step": step, "time": snap.time, "T": M.mean_temperature(x, v, self.h),
                "p_bottom": -f[0, 1], "p_top": f[1, 1], "s_bottom": f[0, 0], "s_top": -f[1, 0]}
         status = M.trapped_mask(x[:, 1], self.h, self.trap_depth)
         row["trapped_bottom"] = int(np.sum(status == 1))
@@ -72,7 +93,7 @@ class Measurements:
         for k in SERIES:
             self.series[k].append(row[k])
         if step % self.profile_every == 0 and step >= self.average_from:
-            self._sample_profile(sim, x_all, v_all)
+            self._sample_profile(snap)
 
     def _track_trapping(self, status: np.ndarray, step: int) -> None:
         was = self.trap_since >= 0
@@ -85,11 +106,11 @@ class Measurements:
         self.trap_since[entered] = step
         self.trap_wall[entered] = status[entered]
 
-    def _sample_profile(self, sim, x_all, v_all) -> None:
-        eng = sim.engine
+    def _sample_profile(self, snap: Snapshot) -> None:
+        x_all, v_all = snap.x, snap.v
         x, v = x_all[: self.n_flow], v_all[: self.n_flow]
-        contacts = M.contact_list(x_all, v_all, self.n_flow, sim.scene.box, False, self.kn,
-                                  self.gamma_pp, self.gamma_wall, pairs=eng.listed_pairs())
+        contacts = M.contact_list(x_all, v_all, self.n_flow, self.box, False, self.kn,
+                                  self.gamma_pp, self.gamma_wall, pairs=snap.pairs)
         sf = M.slice_fields(x, v, self.h, self.lx, self.lz, self.nslices, contacts)
         vals = {"nu": sf.nu, "u": sf.u[:, 0], "T": sf.T, "sigma_yy": sf.normal_stress,
                 "s": sf.shear_stress, "sigma_yy_kinetic": sf.stress_kinetic[:, 1, 1],
@@ -97,7 +118,7 @@ class Measurements:
                 "s_kinetic": -sf.stress_kinetic[:, 0, 1], "s_contact": -sf.stress_contact[:, 0, 1]}
         for k in PROFILE_FIELDS:
             self.profiles[k].append(vals[k])
-        self.profile_steps.append(sim.step)
+        self.profile_steps.append(snap.step)
 
     # ------------------------------------------------------------------ results
     def series_arrays(self) -> dict:
@@ -162,6 +183,8 @@ class Measurements:
         st["profile_steps"] = np.asarray(self.profile_steps, dtype=np.int64)
         st["trap_since"], st["trap_wall"] = self.trap_since.copy(), self.trap_wall.copy()
         st["residence"] = np.asarray(self.residence, dtype=np.int64).reshape(-1, 2)
+        st["wall_prev"] = np.asarray(self.wall_prev, dtype=np.float64)
+        st["wall_prev_steps"] = np.asarray(self.wall_prev_steps, dtype=np.int64)
         return st
 
     def load_state(self, st: dict) -> None:
@@ -170,3 +193,6 @@ class Measurements:
         self.profile_steps = [int(s) for s in st["profile_steps"]]
         self.trap_since, self.trap_wall = st["trap_since"].copy(), st["trap_wall"].copy()
         self.residence = [tuple(int(a) for a in r) for r in st["residence"]]
+        if "wall_prev" in st:
+            self.wall_prev = np.asarray(st["wall_prev"], dtype=np.float64)
+            self.wall_prev_steps = int(st["wall_prev_steps"])

@@ -25,6 +25,7 @@ from .observers import Measurements
 from .params import ParameterError, Params
 from .simulation import RunInterrupted, Simulation
 from .status import LiveStatus
+from .writers import CheckpointWriter, SnapshotWriter
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = "run.lock"
@@ -103,9 +104,9 @@ class Job:
         if resume:
             self._resume(os.path.join(resume, CHECKPOINT))
         if r.checkpoint_every:
-            self.sim.attach(r.checkpoint_every, lambda s: self.checkpoint())
+            CheckpointWriter(self.sim, self.checkpoint, r.checkpoint_every)
         if r.snapshot_every:
-            self.sim.attach(r.snapshot_every, lambda s: self.snapshot())
+            SnapshotWriter(self.sim, self.out, r.snapshot_every)
         self.status = LiveStatus(self)
         self.sim.attach(r.series_every, self.status)
         self.live = None
@@ -119,9 +120,9 @@ class Job:
     def checkpoint(self) -> str:
         """Write the state, the wall-force sums and the measurements' state (atomically)."""
         sim = self.sim
-        arrays = sim.state_arrays(sim.snapshot())
-        wf, ws = sim.engine.wall_force.to_numpy(), sim.step - sim.engine.wall_steps0
-        arrays.update(wall_force=wf, wall_steps=ws)
+        snap = sim.snapshot()
+        arrays = sim.state_arrays(snap)
+        arrays.update(wall_force=snap.wall_sums, wall_steps=snap.wall_steps)
         if self.meas:
             arrays.update({"m_" + k: v for k, v in self.meas.state().items()})
         meta = sim.meta()
@@ -141,14 +142,6 @@ class Job:
             self.meas.load_state({k[2:]: v for k, v in state.items() if k.startswith("m_")})
             if meta.get("average_from") is not None:
                 self.meas.average_from = int(meta["average_from"])
-
-    def snapshot(self) -> None:
-        sim, sc = self.sim, self.sim.scene
-        base = os.path.join(self.out, "snapshots", f"frame_{sim.step:010d}")
-        x, v = sim.engine.positions(), sim.engine.velocities()
-        io.write_xyz(base + ".xyz", x, v, sc.n_flow, sc.wall_id, sc.box, sc.y_lo, sim.step,
-                     sim.time)
-        io.write_vtk(base + ".vtk", x, v, sc.n_flow, sc.wall_id, sim.step, sim.time)
 
     # ------------------------------------------------------------------ running
     def run(self) -> dict:
@@ -239,10 +232,10 @@ class Job:
         snap = sim.snapshot()
         meta = sim.meta()
         io.write_state(os.path.join(out, "final_state.npz"), sim.state_arrays(snap), meta)
-        io.write_xyz(os.path.join(out, "final_state.xyz"), snap["x"], snap["v"], sc.n_flow,
-                     sc.wall_id, sc.box, sc.y_lo, snap["step"], snap["time"])
-        io.write_vtk(os.path.join(out, "final_state.vtk"), snap["x"], snap["v"], sc.n_flow,
-                     sc.wall_id, snap["step"], snap["time"])
+        io.write_xyz(os.path.join(out, "final_state.xyz"), snap.x, snap.v, sc.n_flow,
+                     sc.wall_id, sc.box, sc.y_lo, snap.step, snap.time)
+        io.write_vtk(os.path.join(out, "final_state.vtk"), snap.x, snap.v, sc.n_flow,
+                     sc.wall_id, snap.step, snap.time)
         if self.meas:
             res = self.meas.results()
             scalars = {k: v for k, v in res.items() if k not in ("series", "profile")}
@@ -281,6 +274,9 @@ def resume_params(folder: str) -> Params:
 
 
 CHECKPOINT_KEYS = ("x", "v", "acc", "step", "wall_force", "wall_steps", "n_flow", "wall_id")
+OPTIONAL_MEASUREMENT_KEYS = {"wall_prev", "wall_prev_steps"}
+"""Measurement state a checkpoint may lack: one written before the wall sums became a running
+counter held wall sums since the last sample, which is what a reading of zero means."""
 
 
 def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) -> None:
@@ -311,13 +307,13 @@ def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) 
     if int(state["step"]) < 0 or int(state["wall_steps"]) < 0:
         raise io.StateFileError(f"{path}: negative step count")
     if meas is not None:
-        wanted = set(meas.state())
+        wanted = set(meas.state()) - OPTIONAL_MEASUREMENT_KEYS
         have = {k[2:] for k in state if k.startswith("m_")}
         if wanted - have:
             raise io.StateFileError(f"{path}: the measurements' state is incomplete (missing "
                                     f"{sorted(wanted - have)[:3]})")
         fresh = meas.state()
-        for k in wanted:
+        for k in wanted & have:
             # series grow with the run: only their trailing axes (slices) and the per-sphere
             # arrays' lengths must match this scene
             have_shape, want_shape = np.shape(state["m_" + k]), np.shape(fresh[k])

@@ -28,6 +28,7 @@ from . import contact as C
 from . import engine as E
 from .measure import mean_temperature
 from .params import Params
+from .snapshot import Snapshot
 
 GROWTH = 1.5
 """Factor by which a capacity that overflowed is grown beyond the size the build needed."""
@@ -109,7 +110,7 @@ class Simulation:
         self.engine.advance(0)  # compiles the stepping kernel, so its JIT time is counted apart
         self.timings["jit_s"] = time.perf_counter() - t0
         note("ready")
-        self.engine.take_wall_forces()  # priming is not a step: start the wall sums empty
+        self.engine.reset_wall_sums()  # priming is not a step: start the wall sums empty
         self.engine.keep_good()
         self._raise_on_guard()
 
@@ -191,10 +192,21 @@ class Simulation:
     def time(self) -> float:
         return self.step * self.dt
 
-    def snapshot(self) -> dict:
-        """Copy of the state at a step boundary: x, v (n_all, 3), acc (n_flow, 3), step, time."""
-        return {"x": self.engine.positions(), "v": self.engine.velocities(),
-                "acc": self.engine.accelerations(), "step": self.step, "time": self.time}
+    def snapshot(self, pairs: bool = False) -> Snapshot:
+        """Copy of the state at a step boundary (the one place a Snapshot of a live run is
+        built): positions, velocities, accelerations, the wall sums and, if ``pairs``, the
+        neighbour list's candidate pairs."""
+        eng = self.engine
+        sums, steps = eng.wall_sums()
+        return Snapshot(eng.positions(), eng.velocities(), self.scene.n_flow, self.step,
+                        self.time, eng.accelerations(), sums, steps,
+                        eng.listed_pairs() if pairs else None)
+
+    def wall_impulse(self) -> tuple[np.ndarray, int]:
+        """(force (2, 3) of the flowing spheres on each wall summed over every step since the
+        run began, steps summed): the driver's counter, read only; an observer takes the
+        difference of two readings for an interval's mean force."""
+        return self.engine.wall_sums()
 
     def flowing(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities of the flowing spheres."""
@@ -261,23 +273,21 @@ class Simulation:
         if code == E.OK:
             return
         good = self.engine.good_state()
-        good["time"] = good["step"] * self.dt
+        snap = Snapshot(good["x"], good["v"], self.scene.n_flow, good["step"],
+                        good["step"] * self.dt, good["acc"], good["wall_force"])
         saved = None
         if self.out:
             from .io import write_state
 
             saved = os.path.join(self.out, "last_good.npz")
-            write_state(saved, self.state_arrays(good), self.meta())
+            write_state(saved, self.state_arrays(snap), self.meta())
         raise SimulationError(self.step + 1, int(self.engine.err_index[None]),
                               E.STATUS_TEXT.get(code, f"status {code}"),
                               float(self.engine.err_value[None]), saved)
 
     # ------------------------------------------------------------------ reporting
-    def state_arrays(self, snap: dict) -> dict:
-        sc = self.scene
-        return {"x": snap["x"], "v": snap["v"], "acc": snap["acc"], "step": snap["step"],
-                "time": snap["time"], "n_flow": sc.n_flow, "wall_id": sc.wall_id,
-                "box": np.array(sc.box), "y_lo": sc.y_lo}
+    def state_arrays(self, snap: Snapshot) -> dict:
+        return snap.arrays(self.scene)
 
     def timing_summary(self) -> dict:
         t = dict(self.timings)

@@ -134,14 +134,11 @@ def test_long_run_momentum_balance():
     n = sim.scene.n_flow
     p0 = SPHERE_MASS * sim.engine.velocities()[:n].sum(axis=0)
     f0 = SPHERE_MASS * sim.engine.accelerations().sum(axis=0)
-    sim.engine.take_wall_forces()
-    total = np.zeros(3)
-    steps = 0
+    sim.engine.reset_wall_sums()
     for _ in range(55):
         sim.run(20000)
-        wf, k = sim.engine.take_wall_forces()
-        total += wf.sum(axis=0)
-        steps += k
+    wf, steps = sim.wall_impulse()  # the driver's counter: every step since the reset
+    total = wf.sum(axis=0)
     assert steps > 1_000_000
     p1 = SPHERE_MASS * sim.engine.velocities()[:n].sum(axis=0)
     f1 = SPHERE_MASS * sim.engine.accelerations().sum(axis=0)

@@ -39,7 +39,7 @@ def test_quiet_spheres_fast_path_equals_the_full_update(monkeypatch, threads):
         s.run(3000)
     for get in ("positions", "velocities", "accelerations"):
         assert np.array_equal(getattr(fast.engine, get)(), getattr(full.engine, get)()), get
-    assert np.array_equal(fast.engine.take_wall_forces()[0], full.engine.take_wall_forces()[0])
+    assert np.array_equal(fast.wall_impulse()[0], full.wall_impulse()[0])
     backend.init("cpu", "f64", 1)
 
 

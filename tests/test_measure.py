@@ -164,3 +164,38 @@ def test_kd_tree_and_engine_list_give_the_same_contacts():
     order_a = np.lexsort((a[2], a[0][:, 0]))
     order_b = np.lexsort((b[2], b[0][:, 0]))
     np.testing.assert_allclose(a[1][order_a], b[1][order_b], rtol=1e-12)
+
+
+def test_measurements_of_saved_snapshots_equal_the_live_ones_and_observers_only_read():
+    """Prepare / sample / conclude over Snapshots: fed the snapshots a run handed its live
+    observer, an unattached Measurements gives the same series exactly and the same profiles
+    to rounding (its contacts come from a k-d tree, in another order).  And the run with its
+    observers attached ends where the bare run ends, bit for bit."""
+    from conftest import make_params
+
+    from taichi_shear.observers import Measurements
+    from taichi_shear.simulation import Simulation
+
+    def params():
+        return make_params({"n": 300, "lx": 8.0, "lz": 6.0, "h": 6.0, "seed": 2,
+                            "init": "linear", "init_fluct": 0.1}, {"e": 0.8}, {}).validate()
+
+    sim = Simulation(params())
+    live = Measurements(sim, nslices=8, series_every=250, profile_every=500, average_from=1000)
+    snaps = []
+    sim.attach(250, lambda s: snaps.append(s.snapshot()))
+    sim.advance(3000)
+    offline = Measurements(None, nslices=8, series_every=250, profile_every=500,
+                           average_from=1000, scene=sim.scene, contact=sim.params.contact)
+    for snap in snaps:
+        offline.sample(snap)
+    a, b = live.results(), offline.results()
+    assert a["samples"] == b["samples"] == 5  # steps 1000, 1500, ..., 3000
+    for k in ("T", "p_bottom", "s_top", "trapped_bottom"):
+        np.testing.assert_array_equal(a["series"][k], b["series"][k])
+    for k in ("nu", "u", "T", "s", "sigma_yy"):
+        np.testing.assert_allclose(a["profile"][k], b["profile"][k], rtol=1e-12, atol=1e-15)
+    bare = Simulation(params())
+    bare.advance(3000)
+    np.testing.assert_array_equal(bare.engine.positions(), sim.engine.positions())
+    np.testing.assert_array_equal(bare.wall_impulse()[0], sim.wall_impulse()[0])

@@ -33,7 +33,7 @@ with warnings.catch_warnings(record=True) as caught:
         sim.engine.load(sim.scene.x, sim.scene.v)
         sim.engine.prime()
     sim.run(3000)
-wf, steps = sim.engine.take_wall_forces()
+wf, steps = sim.wall_impulse()
 np.savez(out, x=sim.engine.positions(), v=sim.engine.velocities(), wf=wf)
 print(json.dumps({"team": sim.team, "steps": sim.step, "builds": int(sim.engine.nl.builds[None]),
                   "overflows": sim.overflows,
