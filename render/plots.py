@@ -16,12 +16,12 @@ def plot_run(path: str, profile: dict, x: np.ndarray, v: np.ndarray, scene) -> N
     """One PNG: a side view of the cell (x-y, spheres coloured by x-velocity) beside the
     time-averaged profiles of volume fraction, u (V) and T (V^2) across the gap, with their
     block-averaged error bars (``profile``: the dict of Measurements.results()["profile"])."""
-    h = scene.info["H"]
+    h = scene.gap
     fig, axes = plt.subplots(1, 4, figsize=(15, 4.2),
                              gridspec_kw={"width_ratios": [2.2, 1, 1, 1]})
     ax = axes[0]
     sc = ax.scatter(x[:, 0], x[:, 1], c=v[:, 0], s=6, cmap="viridis", vmin=0.0,
-                    vmax=max(1.0, scene.info.get("wall_speed", 1.0)))
+                    vmax=max(1.0, scene.wall_speed))
     walls = scene.x[scene.n_flow:]
     ax.scatter(walls[:, 0], walls[:, 1], s=6, c="0.5")
     ax.set(xlim=(0, scene.box[0]), ylim=(scene.y_lo, scene.y_hi), aspect="equal",

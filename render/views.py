@@ -151,7 +151,7 @@ class Renderer:
         from .raster import Raster
 
         self.scene, self.width, self.height = scene, int(width), int(height)
-        self.h = scene.info.get("H", scene.box[1])
+        self.h = scene.gap
         self.raster = Raster(self.width, self.height, 9 * len(scene.x))
 
     def frame(self, x: np.ndarray, v: np.ndarray, view: str = "side", coloring: str = "vx",
@@ -160,8 +160,7 @@ class Renderer:
         sc = self.scene
         cam, offsets, mask = view_setup(view, sc.box, sc.y_lo, sc.y_hi, self.h, self.width,
                                         self.height)
-        rgb, bar = sphere_colors(x, v, sc.n_flow, self.h, coloring,
-                                 sc.info.get("wall_speed", 1.0))
+        rgb, bar = sphere_colors(x, v, sc.n_flow, self.h, coloring, sc.wall_speed)
         keep = np.ones(len(x), bool) if mask is None else mask(x)
         pts = (x[keep][None, :, :] + offsets[:, None, :]).reshape(-1, 3)
         cols = np.tile(rgb[keep], (len(offsets), 1))

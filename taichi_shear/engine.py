@@ -127,7 +127,10 @@ class Engine:
         self.huge = 1e30  # |x| beyond this (or NaN, which fails every comparison) is a blow-up
         self.periodic_y = bool(scene.periodic_y)
         self.flat_walls = bool(scene.flat_walls)
-        self.y_lo, self.y_hi = float(scene.y_lo), float(scene.y_hi)
+        self.y_lo, self.y_hi = float(scene.y_lo), float(scene.y_hi)  # the cell's y bounds
+        planes = scene.flat_wall_planes  # walls.FlatWall: the planes the flat-wall forces use
+        self.flat_lo = planes[0].y if planes else self.y_lo
+        self.flat_hi = planes[1].y if planes else self.y_hi
         self.box = ti.Vector(list(scene.box), dt=dtype)
         self.row_capacity = row_capacity
         n = max(1, self.n_all)
@@ -218,9 +221,9 @@ class Engine:
         f_lo = ti.cast(0.0, self.dtype)
         f_hi = ti.cast(0.0, self.dtype)
         if ti.static(self.flat_walls):
-            d_lo = self.radius - (y - self.y_lo)
+            d_lo = self.radius - (y - self.flat_lo)
             f_lo = ti.select(d_lo > 0.0, normal_force(d_lo, vy, self.kn, self.gamma_wall), 0.0)
-            d_hi = self.radius - (self.y_hi - y)
+            d_hi = self.radius - (self.flat_hi - y)
             f_hi = ti.select(d_hi > 0.0, -normal_force(d_hi, -vy, self.kn, self.gamma_wall), 0.0)
         return ti.Vector([f_lo, f_hi])
 
@@ -352,7 +355,7 @@ class Engine:
         """Whether a sphere at height y is clear of the flat walls (and so inside the cell)."""
         ok = True
         if ti.static(self.flat_walls):
-            ok = (y >= self.y_lo + self.radius) & (y <= self.y_hi - self.radius)
+            ok = (y >= self.flat_lo + self.radius) & (y <= self.flat_hi - self.radius)
         elif ti.static(not self.periodic_y):
             ok = (y >= self.y_lo) & (y <= self.y_hi)
         return ok
@@ -855,12 +858,11 @@ def reference_shear(scene) -> "tuple[float, float, float]":
     heights and x-velocities (the rigid walls then do not age the list), or no flow where
     there are not two walls or y is periodic.  Any (u0, y0, a) keeps the list correct; this
     one keeps it valid longest in a shear cell."""
-    n_flow, wall = scene.n_flow, np.asarray(scene.wall_id)
-    if scene.periodic_y or len(wall) == 0 or not (np.any(wall == 0) and np.any(wall == 1)):
+    walls = scene.bumpy_walls
+    if scene.periodic_y or len(walls) != 2:
         return 0.0, 0.0, 0.0
-    x, v = np.asarray(scene.x)[n_flow:], np.asarray(scene.v)[n_flow:]
-    y0, y1 = x[wall == 0, 1].mean(), x[wall == 1, 1].mean()
-    u0, u1 = v[wall == 0, 0].mean(), v[wall == 1, 0].mean()
+    y0, y1 = walls[0].height, walls[1].height
+    u0, u1 = walls[0].velocity[0], walls[1].velocity[0]
     if not y1 > y0:
         return 0.0, 0.0, 0.0
     return float(u0), float(y0), float((u1 - u0) / (y1 - y0))

@@ -40,7 +40,7 @@ class Measurements:
                              f"series_every = {series_every}")
         sc = sim.scene if sim is not None else scene
         contact = sim.params.contact if sim is not None else contact
-        self.h, self.lx, self.lz = sc.info["H"], sc.box[0], sc.box[2]
+        self.h, self.lx, self.lz = sc.gap, sc.box[0], sc.box[2]
         self.box = sc.box
         self.area = self.lx * self.lz
         self.n_flow = sc.n_flow
@@ -48,7 +48,7 @@ class Measurements:
         self.average_from, self.trap_depth, self.blocks = average_from, trap_depth, blocks
         self.kn = contact.kn
         self.gamma_pp, self.gamma_wall = contact.damping()
-        self.wall_speed = sc.info.get("wall_speed", 1.0)
+        self.wall_speed = sc.wall_speed
         # Eq. (27)'s reference: the mean of the 0 <= y <= H profile if no sphere sank below
         # y = 0 or rose above H (every sphere's whole volume inside the slices), N pi/6 / (H A)
         self.nu_untrapped = self.n_flow * SPHERE_VOLUME / (self.h * self.area)

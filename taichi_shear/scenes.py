@@ -20,8 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import walls as W
-from .space import displacement_np
-from .units import SPHERE_VOLUME  # noqa: E402,F401
+from .space import Box, displacement_np
+from .units import (
+    SPHERE_VOLUME,  # noqa: E402,F401
+    WALL_SPEED,
+)
+from .walls import BumpyWall, FlatWall
 
 """Volume of a sphere of diameter 1 (d^3)."""
 
@@ -53,6 +57,39 @@ class Scene:
     @property
     def n_wall(self) -> int:
         return len(self.x) - self.n_flow
+
+    @property
+    def space(self) -> Box:
+        """The periodic cell (space.Box): every minimum image and wrap goes through it."""
+        return Box(tuple(float(b) for b in self.box), float(self.y_lo), bool(self.periodic_y))
+
+    @property
+    def gap(self) -> float:
+        """H, the gap between the bumpy walls' tops (d); the box height where there are none."""
+        return float(self.info.get("H", self.box[1]))
+
+    @property
+    def wall_speed(self) -> float:
+        """Speed of the moving wall (V); 1 where there is none (the unit)."""
+        return float(self.info.get("wall_speed", WALL_SPEED))
+
+    @property
+    def bumpy_walls(self) -> tuple[BumpyWall, ...]:
+        """The bumpy walls present (bottom first), each with its spheres and velocity."""
+        walls = []
+        xw, vw, wid = self.x[self.n_flow:], self.v[self.n_flow:], np.asarray(self.wall_id)
+        for w, top in ((0, 0.0), (1, self.gap)):
+            mine = wid == w
+            if np.any(mine):
+                vel = np.array([vw[mine][:, k].mean() for k in range(3)])
+                walls.append(BumpyWall(w, xw[mine], top, vel))
+        return tuple(walls)
+
+    @property
+    def flat_wall_planes(self) -> tuple[FlatWall, ...]:
+        """The flat walls at y_lo and y_hi, if the scene has them."""
+        return (FlatWall(float(self.y_lo), 1), FlatWall(float(self.y_hi), -1)) \
+            if self.flat_walls else ()
 
     @classmethod
     def from_meta(cls, scene_meta: dict, state: dict) -> Scene:

@@ -215,8 +215,7 @@ class Simulation:
 
     def mean_temperature(self) -> float:
         x, v = self.flowing()
-        h = self.scene.info.get("H", self.scene.box[1])
-        return mean_temperature(x, v, h)
+        return mean_temperature(x, v, self.scene.gap)
 
     # ------------------------------------------------------------------ observers
     def attach(self, every: int, fn: Callable[[Simulation], None]) -> None:

@@ -1,5 +1,9 @@
 """Periodic geometry behind one displacement function, so kernels never do minimum-image
-arithmetic inline (the habit of jax-md's ``space.py``).
+arithmetic inline (the habit of jax-md's ``space.py``): :class:`Box` on the NumPy side, the
+``@ti.func`` :func:`displacement` and :func:`wrap_position` in the kernels.  Every minimum image
+of the package goes through here (the NumPy one through :func:`minimum_image_1d`).  A sliding
+(Lees-Edwards) box will add its image offset and velocity to :class:`Box` and to these two
+functions, and nothing else needs to know.
 
 x and z are always periodic; y is periodic only in the fully periodic box scene.  The minimum image
 uses compare-and-select rather than ``floor`` (measured 1.4x faster on this CPU,
@@ -8,8 +12,41 @@ which holds for any two spheres inside the cell.
 """
 
 
+from dataclasses import dataclass
+
 import numpy as np
 import taichi as ti
+
+
+@dataclass(frozen=True)
+class Box:
+    """The periodic cell: ``lengths`` (Lx, Ly, Lz) in d, y from ``y_lo`` to y_lo + Ly; x and z
+    are periodic, y only when ``periodic_y`` (the box scene)."""
+
+    lengths: tuple[float, float, float]
+    y_lo: float = 0.0
+    periodic_y: bool = False
+
+    @property
+    def periodic_axes(self) -> tuple[int, ...]:
+        return (0, 1, 2) if self.periodic_y else (0, 2)
+
+    def displacement(self, xi: np.ndarray, xj: np.ndarray) -> np.ndarray:
+        """Minimum-image vectors xi - xj (..., 3) (d)."""
+        return displacement_np(xi, xj, self.lengths, self.periodic_y)
+
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        """Positions (..., 3) folded into the cell along the periodic axes."""
+        x = np.array(x, dtype=float, copy=True)
+        for k in self.periodic_axes:
+            lo = self.y_lo if k == 1 else 0.0
+            x[..., k] = lo + (x[..., k] - lo) % self.lengths[k]
+        return x
+
+
+def minimum_image_1d(d: np.ndarray, length: float) -> np.ndarray:
+    """One displacement component (array) folded to its nearest image along a periodic axis."""
+    return d - length * np.round(d / length)
 
 
 @ti.func

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .space import minimum_image_1d
 from .units import DIAMETER
 
 WALL_SPHERE_DIAMETER = DIAMETER
@@ -118,10 +119,8 @@ def _centre_height_field(wall_xz: np.ndarray, lx: float, lz: float, res: float, 
         cx, cz = wall_xz[k:k + chunk, 0], wall_xz[k:k + chunk, 1]
         ii = (np.floor(cx / sx).astype(int)[:, None] + off_x) % nx   # (m, window x)
         jj = (np.floor(cz / sz).astype(int)[:, None] + off_z) % nz   # (m, window z)
-        dx = gx[ii] - cx[:, None]
-        dx -= lx * np.round(dx / lx)
-        dz = gz[jj] - cz[:, None]
-        dz -= lz * np.round(dz / lz)
+        dx = minimum_image_1d(gx[ii] - cx[:, None], lx)
+        dz = minimum_image_1d(gz[jj] - cz[:, None], lz)
         r2 = dx[:, :, None] * dx[:, :, None] + dz[:, None, :] * dz[:, None, :]
         inside = r2 < reach * reach
         m, a, b = np.nonzero(inside)
@@ -140,10 +139,8 @@ def _centre_height_field_reference(wall_xz: np.ndarray, lx: float, lz: float, re
     h = np.full(xx.shape, floor_y)
     reach = 0.5 * (WALL_SPHERE_DIAMETER + FLOW_SPHERE_DIAMETER)
     for cx, cz in wall_xz:
-        dx = xx - cx
-        dx -= lx * np.round(dx / lx)
-        dz = zz - cz
-        dz -= lz * np.round(dz / lz)
+        dx = minimum_image_1d(xx - cx, lx)
+        dz = minimum_image_1d(zz - cz, lz)
         r2 = dx * dx + dz * dz
         inside = r2 < reach * reach
         h[inside] = np.maximum(h[inside], -0.5 + np.sqrt(reach * reach - r2[inside]))
@@ -167,3 +164,33 @@ def accessible_extra_volume(
     floor_y = -0.5 - flat_gap + 0.5 * FLOW_SPHERE_DIAMETER
     h, dx, dz = _centre_height_field(wall_xz, lx, lz, res, floor_y)
     return float(np.sum(np.maximum(0.0, 0.5 - h)) * dx * dz)
+
+
+@dataclass(frozen=True)
+class BumpyWall:
+    """One bumpy wall: ``index`` 0 (bottom) or 1 (top); ``centres`` (m, 3) of its spheres (d);
+    ``top`` the height its spheres' tops reach towards the flow (0 or H); ``velocity`` (3,) of
+    the rigid wall (V)."""
+
+    index: int
+    centres: np.ndarray
+    top: float
+    velocity: np.ndarray
+
+    @property
+    def side(self) -> str:
+        return ("bottom", "top")[self.index]
+
+    @property
+    def height(self) -> float:
+        """Mean height of the wall spheres' centres (d)."""
+        return float(np.mean(self.centres[:, 1])) if len(self.centres) else float("nan")
+
+
+@dataclass(frozen=True)
+class FlatWall:
+    """A flat wall: the plane y = ``y`` (d), with ``normal`` +1 (bottom: the flow is above) or
+    -1 (top)."""
+
+    y: float
+    normal: int

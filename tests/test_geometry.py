@@ -100,3 +100,29 @@ def test_fast_accessible_volume_and_placement_equal_the_direct_ones(psi, wall):
     near = scenes._near_obstacles(pts, obstacles, box)
     direct = np.array([scenes._near_any(q, obstacles, box) for q in pts])
     assert np.array_equal(near, direct) and 0 < near.sum() < len(pts)
+
+
+def test_typed_geometry_of_the_paper_cell():
+    """Scene.space (Box), bumpy_walls and flat_wall_planes describe the cell the engine runs:
+    170 + 170 wall spheres at psi = pi/5 (340 in all), tops at 0 and H, the top wall moving at
+    V, flat walls 1 below and above the tops; the Box's minimum image and wrap."""
+    import numpy as np
+
+    from taichi_shear.params import Params
+    from taichi_shear.simulation import build_scene
+    from taichi_shear.space import Box
+
+    sc = build_scene(Params().validate())
+    bottom, top = sc.bumpy_walls
+    assert (bottom.side, top.side) == ("bottom", "top")
+    assert len(bottom.centres) == len(top.centres) == 170 and sc.n_wall == 340
+    assert bottom.height == -0.5 and top.height == sc.gap + 0.5 == 18.5
+    assert list(bottom.velocity) == [0, 0, 0] and list(top.velocity) == [1, 0, 0]
+    assert [(w.y, w.normal) for w in sc.flat_wall_planes] == [(-1.0, 1), (19.0, -1)]
+    box = sc.space
+    assert box.lengths == (20.0, 20.0, 10.0) and not box.periodic_y
+    d = box.displacement(np.array([[19.9, 1.0, 0.1]]), np.array([[0.1, 5.0, 9.9]]))
+    np.testing.assert_allclose(d, [[-0.2, -4.0, 0.2]], atol=1e-12)  # y is not periodic here
+    np.testing.assert_allclose(box.wrap(np.array([[20.5, 25.0, -0.5]])), [[0.5, 25.0, 9.5]])
+    cube = Box((4.0, 4.0, 4.0), 0.0, True)
+    np.testing.assert_allclose(cube.wrap(np.array([[4.5, -0.5, 8.25]])), [[0.5, 3.5, 0.25]])
