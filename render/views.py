@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-VIEWS = ("side", "slab", "oblique", "wall_bottom", "wall_top")
-COLORINGS = ("vx", "fluct", "height", "status")
+from taichi_shear.units import COLORINGS, VIEWS  # noqa: E402,F401  (the one list of each)
+
 WALL_GREY = (0.55, 0.55, 0.58)
 TRAPPED = (0.95, 0.55, 0.1)
 FREE = (0.25, 0.45, 0.75)

@@ -7,8 +7,10 @@ Nothing in the package initialises Taichi or allocates fields at import time; th
 
 import taichi as ti
 
-ARCHES = ("cpu", "gpu", "cuda", "vulkan")
-PRECISIONS = {"f64": ti.f64, "f32": ti.f32}
+from .units import ARCHES
+from .units import PRECISIONS as PRECISION_NAMES
+
+PRECISIONS = dict(zip(PRECISION_NAMES, (ti.f64, ti.f32)))
 
 _current: "dict | None" = None
 

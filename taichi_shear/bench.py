@@ -184,17 +184,18 @@ def measure_launch_costs(n: int = 3472, reps: int = 2000) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .params import parameter_option
+
     ap = argparse.ArgumentParser(prog="taichi-shear bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20000, help="timed steps per repeat")
     ap.add_argument("--equil", type=int, default=20000, help="untimed equilibration steps")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--arch", default="cpu")
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--mode", default="auto", choices=("auto", "serial", "parallel"))
-    ap.add_argument("--precision", default="f64", choices=("f64", "f32"))
-    ap.add_argument("--skin", type=float, default=None,
-                    help="neighbour-list skin (d); default: run.skin's default")
+    # the run's own parameters, with their types and ranges taken from the schema
+    for flag, name in (("--arch", "run.arch"), ("--threads", "run.threads"),
+                       ("--mode", "run.mode"), ("--precision", "run.precision"),
+                       ("--skin", "run.skin")):
+        parameter_option(ap, flag, name)
     ap.add_argument("--lammps-bench", "--lammps-dir", dest="lammps_bench", default=None,
                     metavar="PATH", help="the LAMMPS peer's bench.sh (or its folder); without "
                     "it (or TAICHI_SHEAR_LAMMPS_BENCH) LAMMPS is not run")
@@ -211,10 +212,6 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --accuracy: where to save the speed-error plot")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.skin is None:
-        from .params import RunParams
-
-        args.skin = RunParams().skin
     if args.jit_probe:
         return jit_probe(args)
     if args.accuracy:

@@ -135,13 +135,17 @@ def cmd_movie(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="taichi-shear movie",
                                  description="Render a run's saved snapshots into an MP4.")
     ap.add_argument("run_dir")
-    ap.add_argument("--view", default="side",
-                    choices=("side", "slab", "oblique", "wall_bottom", "wall_top"))
-    ap.add_argument("--color", default="vx", choices=("vx", "fluct", "height", "status"))
+    from .params import parameter_option
+
+    parameter_option(ap, "--view", "run.movie_view", help_text="view of the frames")
+    parameter_option(ap, "--color", "run.movie_color", help_text="colouring of the frames")
     ap.add_argument("--size", default="1280x720", help="WIDTHxHEIGHT in pixels")
     ap.add_argument("--fps", type=int, default=20)
     ap.add_argument("--out", default=None, help="MP4 path (default RUN_DIR/movie_VIEW.mp4)")
-    ap.add_argument("--arch", default="cpu", choices=("cpu", "gpu", "cuda", "vulkan"))
+    parameter_option(ap, "--arch", "run.arch")
+    parameter_option(ap, "--precision", "run.precision", help_text="precision of the renderer")
+    parameter_option(ap, "--threads", "run.threads", default=2,
+                     help_text="CPU threads of the renderer")
     args = ap.parse_args(argv)
     try:
         width, height = (int(t) for t in args.size.lower().split("x"))
@@ -153,7 +157,7 @@ def cmd_movie(argv: list[str]) -> int:
 
     from . import backend
 
-    backend.init(args.arch, "f64", 2)
+    backend.init(args.arch, args.precision, args.threads)
     out = args.out or os.path.join(args.run_dir, f"movie_{args.view}.mp4")
     try:
         n = movie_from_snapshots(args.run_dir, out, args.view, args.color, width, height,

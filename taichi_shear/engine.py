@@ -56,6 +56,7 @@ from .contact import SPHERE_MASS, normal_force
 from .neighbors import NeighborList
 from .space import displacement, wrap_position
 from .units import DIAMETER, RADIUS
+from .units import MODES as UNIT_MODES
 
 # status codes written by the guards (0 = running normally)
 OK = 0
@@ -73,7 +74,7 @@ STATUS_TEXT = {
     OVERFLOW: "neighbour-list capacity overflow",
     ERR_TEAM: "the threads of a serial team did not run concurrently",
 }
-MODES = ("serial", "parallel")
+MODES = UNIT_MODES  # the stepping modes (units.MODES)
 # The team kernel's top-level loop gives each member TEAM_SLOT iterations (block_dim), of which
 # only the first works: Taichi's CPU runtime ran two 1-iteration blocks on one thread, two
 # 512-iteration blocks on two.

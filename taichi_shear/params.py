@@ -22,6 +22,7 @@ from typing import Any
 from ekt.angles import pi_fraction
 
 from . import contact as C
+from . import units as U
 from .units import SPHERE_VOLUME
 
 
@@ -155,7 +156,7 @@ def _check_range(value, m: dict, name: str) -> None:
 class SceneParams:
     """What is simulated."""
 
-    kind: str = spec("shear", str, choices=("shear", "binary", "box"),
+    kind: str = spec("shear", str, choices=U.SCENE_KINDS,
                      doc="shear: the paper's cell; binary: one collision; box: periodic box")
     n: int = spec(3132, int, lo=0, hi=10_000_000, doc="number of flowing spheres (shear, box)")
     psi: float = spec(math.pi / 5, "angle", lo=0.0, hi=math.pi / 2, lo_open=True, hi_open=True,
@@ -163,14 +164,14 @@ class SceneParams:
     lx: float = spec(20.0, float, lo=0.0, lo_open=True, unit="d", doc="cell length along x")
     lz: float = spec(10.0, float, lo=0.0, lo_open=True, unit="d", doc="cell width along z")
     h: float = spec(18.0, float, lo=1.0, unit="d", doc="gap between the bumpy walls' tops")
-    wall: str = spec("hex", str, choices=("hex", "disordered"), doc="bumpy wall kind")
-    init: str = spec("rest", str, choices=("rest", "linear"),
+    wall: str = spec("hex", str, choices=U.WALL_KINDS, doc="bumpy wall kind")
+    init: str = spec("rest", str, choices=U.INITS,
                      doc="initial velocities: at rest, or u = y/H")
     init_fluct: float = spec(0.0, float, lo=0.0, hi=10.0, unit="V",
                              doc="std of Gaussian initial velocity noise per component")
     wall_speed: float = spec(1.0, float, lo=0.0, hi=100.0, unit="V", doc="top wall speed")
     flat_walls: bool = spec(True, bool, doc="flat walls at y = -1 and H + 1")
-    partner: str = spec("sphere", str, choices=("sphere", "wall_sphere", "flat_wall"),
+    partner: str = spec("sphere", str, choices=U.PARTNERS,
                         doc="binary collision partner")
     speed: float = spec(1.0, float, lo=0.0, hi=100.0, lo_open=True, unit="V",
                         doc="binary collision impact speed")
@@ -218,11 +219,11 @@ class RunParams:
     steps_per_contact: float = spec(30.0, float, lo=1.0, doc="t_c / dt when dt = 0")
     skin: float = spec(0.02, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                        doc="neighbour-list skin")
-    precision: str = spec("f64", str, choices=("f64", "f32"), doc="floating-point precision")
-    arch: str = spec("cpu", str, choices=("cpu", "gpu", "cuda", "vulkan"), doc="Taichi backend")
+    precision: str = spec("f64", str, choices=U.PRECISIONS, doc="floating-point precision")
+    arch: str = spec("cpu", str, choices=U.ARCHES, doc="Taichi backend")
     threads: int = spec(1, int, lo=1, hi=1024,
                         doc="CPU threads: a team in the serial mode's kernel, or parallel loops")
-    mode: str = spec("auto", str, choices=("auto", "serial", "parallel"),
+    mode: str = spec("auto", str, choices=("auto",) + U.MODES,
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                               doc="overlap guard: a larger overlap stops the run")
@@ -262,9 +263,9 @@ class RunParams:
     live: bool = spec(False, bool, doc="render live frames (movie MP4 + latest.png) while running")
     movie_every: int = spec(20000, int, lo=1, hi=10**12, doc="steps between live frames")
     movie_view: str = spec("side", str,
-                           choices=("side", "slab", "oblique", "wall_bottom", "wall_top"),
+                           choices=U.VIEWS,
                            doc="view of the live frames")
-    movie_color: str = spec("vx", str, choices=("vx", "fluct", "height", "status"),
+    movie_color: str = spec("vx", str, choices=U.COLORINGS,
                             doc="colouring of the live frames")
     movie_width: int = spec(1280, int, lo=16, hi=8192, doc="live frame width (pixels)")
     movie_height: int = spec(720, int, lo=16, hi=8192, doc="live frame height (pixels)")
@@ -278,6 +279,30 @@ SCENE_KIND_FIELDS = {
 }
 """The scene parameters each kind reads (besides ``kind``); another kind's parameter set away
 from its default is an error, never silently ignored."""
+
+RUN_SECTIONS = {
+    "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "steps_per_launch"),
+    "backend": ("arch", "precision", "threads", "mode"),
+    "output": ("out", "progress", "slices", "series_every", "profile_every", "sample_from",
+               "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",
+               "average_steps", "trap_depth", "blocks", "checkpoint_every", "snapshot_every"),
+    "live": ("live", "movie_every", "movie_view", "movie_color", "movie_width", "movie_height"),
+}
+"""The run table in four sections: how it integrates, where it runs, what it measures and
+writes, and the live viewer.  A scene file keeps them in one flat [run] table (the names are
+unique), ``taichi-shear params`` lists them by section, and ``RunParams.section(name)`` gives
+one as a dict."""
+
+
+def _run_section(self, name: str) -> dict:
+    """The values of one section of :data:`RUN_SECTIONS` ("integrator", "backend", "output",
+    "live")."""
+    if name not in RUN_SECTIONS:
+        raise KeyError(f"no run section {name!r}; sections: {', '.join(RUN_SECTIONS)}")
+    return {k: getattr(self, k) for k in RUN_SECTIONS[name]}
+
+
+RunParams.section = _run_section
 
 SECTIONS = {"scene": SceneParams, "contact": ContactParams, "run": RunParams}
 
@@ -476,10 +501,66 @@ def apply_overrides(p: Params, overrides: dict[str, str]) -> Params:
 
 
 def describe() -> str:
-    """One line per parameter: name, default, range and meaning (for --help and the README)."""
+    """One line per parameter: name, default, range and meaning (for --help and the README),
+    the run table by section."""
     lines = []
     for sec_name, cls in SECTIONS.items():
-        for f in dataclasses.fields(cls):
-            m = f.metadata
-            lines.append(f"{sec_name}.{f.name} = {f.default!r}  {_range_text(m)}  {m['doc']}")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        groups = RUN_SECTIONS if sec_name == "run" else {None: tuple(fields)}
+        for group, names in groups.items():
+            if group:
+                lines.append(f"# run: {group}")
+            for name in names:
+                f = fields[name]
+                m = f.metadata
+                lines.append(f"{sec_name}.{f.name} = {f.default!r}  {_range_text(m)}  "
+                             f"{m['doc']}")
+    return "\n".join(lines)
+
+
+def parameter_option(ap, flag: str, name: str, default=None, help_text: str | None = None):
+    """Add ``flag`` to an argparse parser for the parameter ``name`` (e.g. "run.arch"): its
+    type, allowed range and meaning come from the schema, so a command's option is checked
+    exactly as the parameter is.  ``default``: the command's own default (else the field's)."""
+    sec_name, fname = name.split(".")
+    f = {g.name: g for g in dataclasses.fields(SECTIONS[sec_name])}[fname]
+    m = f.metadata
+
+    def parse(text):
+        import argparse
+
+        try:
+            value = _coerce(text, m, name, from_text=True)
+            _check_range(value, m, name)
+        except ParameterError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from exc
+        return value
+
+    parse.__name__ = name  # argparse names the parameter in its error message
+    shown = f.default if default is None else default
+    ap.add_argument(flag, type=parse, default=shown, metavar="VALUE" if not m["choices"] else
+                    "{" + ",".join(m["choices"]) + "}",
+                    help=(help_text or m["doc"]) + f"; {_range_text(m)} (default {shown!r}; "
+                    f"the parameter {name})")
+
+
+def to_toml(p: Params) -> str:
+    """The parameters as a scene file (TOML) that :func:`load_toml` reads back to the same
+    values (None values are left out: they mean "the default")."""
+    import json
+
+    lines = []
+    for sec_name, values in p.to_dict().items():
+        lines.append(f"[{sec_name}]")
+        for key, value in values.items():
+            if value is None:
+                continue
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, (int, float)):
+                text = repr(value)
+            else:
+                text = json.dumps(value)
+            lines.append(f"{key} = {text}")
+        lines.append("")
     return "\n".join(lines)

@@ -57,7 +57,7 @@ import tomllib
 import uuid
 
 from . import io
-from .params import SECTIONS, ParameterError, Params, trajectory_diff, trajectory_hash
+from .params import SECTIONS, ParameterError, Params, to_toml, trajectory_diff, trajectory_hash
 
 INDEX_FIELDS = ("name", "state", "attempts", "step", "steady_step", "e", "psi", "n",
                 "nu_mean_profile", "T", "p_bottom", "s_bottom", "slip_bottom", "trapped_bottom",
@@ -72,6 +72,8 @@ PROGRESS_TOPIC = "taichi-shear-progress"
 REPORT_EVERY_S = 1.0
 """Seconds between a running case's progress reports (and its look at the stop request)."""
 WORKER_FILE = "worker.json"
+CASE_FILE = "case.toml"
+"""Each case's parameters as a scene file, written into its folder when it starts."""
 SWEEP_LOCK = "sweep.lock"
 QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
@@ -243,6 +245,9 @@ def run_case(name: str, pdict: dict, stop_name: str | None) -> dict:
         return {"name": name, "state": "failed", "step": None, "reason": reason}
     os.makedirs(out, exist_ok=True)
     io.remove_stale_temporaries(out)
+    with io.atomic_open(os.path.join(out, CASE_FILE)) as fh:
+        fh.write(f"# sweep case {name}: taichi-shear run {CASE_FILE} reruns it alone\n")
+        fh.write(to_toml(p))
     attempt = _record_worker(out)
     _log(out, f"attempt {attempt} ({state}) on {os.uname().nodename} pid {os.getpid()}")
     try:

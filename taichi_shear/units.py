@@ -1,4 +1,6 @@
-"""Units and the sphere's constants: the one place they are defined (pure Python).
+"""Units, the sphere's constants and the allowed names of the code's choices: the one place they
+are defined (pure Python).  The parameter schema, the backend, the engine and the renderer all
+take them from here.
 
 Everything is nondimensional: particle diameter d = 1, particle density rho_p = 1, wall speed
 V = 1.  Times are in d/V, velocities in V, stresses in rho_p V^2, stiffness k_n in rho_p d V^2,
@@ -19,3 +21,14 @@ SPHERE_MASS = DENSITY * SPHERE_VOLUME
 """Mass of a sphere (rho_p d^3)."""
 WALL_SPEED = 1.0
 """Speed of the moving wall, the unit of velocity (V)."""
+
+SCENE_KINDS = ("shear", "binary", "box")
+WALL_KINDS = ("hex", "disordered")
+INITS = ("rest", "linear")
+PARTNERS = ("sphere", "wall_sphere", "flat_wall")
+PRECISIONS = ("f64", "f32")
+ARCHES = ("cpu", "gpu", "cuda", "vulkan")
+MODES = ("serial", "parallel")
+"""Stepping modes of the engine (run.mode adds "auto")."""
+VIEWS = ("side", "slab", "oblique", "wall_bottom", "wall_top")
+COLORINGS = ("vx", "fluct", "height", "status")

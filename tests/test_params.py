@@ -75,3 +75,35 @@ def test_toml_and_overrides(tmp_path):
     bad.write_text("[scene\n")
     with pytest.raises(ParameterError, match="not valid TOML"):
         load_toml(str(bad))
+
+
+def test_run_sections_cover_every_run_parameter_once_and_commands_take_the_schema():
+    import argparse
+    import dataclasses
+
+    from taichi_shear.params import RUN_SECTIONS, RunParams, parameter_option
+
+    names = [n for sec in RUN_SECTIONS.values() for n in sec]
+    assert sorted(names) == sorted(f.name for f in dataclasses.fields(RunParams))
+    assert len(names) == len(set(names))
+    assert RunParams().section("backend") == {"arch": "cpu", "precision": "f64", "threads": 1,
+                                              "mode": "auto"}
+    ap = argparse.ArgumentParser(exit_on_error=False)
+    parameter_option(ap, "--threads", "run.threads")
+    parameter_option(ap, "--view", "run.movie_view")
+    assert ap.parse_args(["--threads", "2"]).threads == 2
+    with pytest.raises(argparse.ArgumentError, match="run.threads = 0 is outside"):
+        ap.parse_args(["--threads", "0"])
+    with pytest.raises(argparse.ArgumentError, match="run.movie_view = 'top' is not allowed"):
+        ap.parse_args(["--view", "top"])
+
+
+def test_a_scene_file_written_from_params_reads_back_the_same():
+    from taichi_shear.params import Params, load_toml, to_toml
+
+    p = Params.from_dict({"scene": {"psi": "pi/3", "wall": "disordered", "init": "linear"},
+                          "contact": {"e": 0.92, "e_wall": 0.8},
+                          "run": {"steps": 123456, "live": True, "out": "a b/c"}}).validate()
+    f = __import__("tempfile").mktemp(suffix=".toml")
+    open(f, "w").write(to_toml(p))
+    assert load_toml(f).validate().to_dict() == p.to_dict()

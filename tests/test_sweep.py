@@ -81,6 +81,10 @@ def test_sweep_runs_skips_indexes_and_reports_a_failing_case(tmp_path):
     assert len({rows[n]["params_hash"] for n in rows}) == 4
     assert rows["blows_up"]["state"] == "failed" and "max_overlap" in rows["blows_up"]["reason"]
     assert (tmp_path / "res" / "index.csv").read_text().startswith("name,state,attempts,step")
+    from taichi_shear.params import load_toml
+
+    case = load_toml(str(tmp_path / "res" / "e0.8_pi3" / "case.toml")).validate()
+    assert case.to_dict() == dict(cases)["e0.8_pi3"].to_dict()  # one TOML per case
     again = sweep(path, "--only", "e0.7,e0.9,e0.8_pi3")
     assert again.returncode == 0 and "3 done" in again.stdout
     assert "submitted" not in again.stdout  # nothing to run: no cluster started
