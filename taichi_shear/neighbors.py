@@ -23,6 +23,7 @@ import numpy as np
 import taichi as ti
 
 from .space import displacement, displacement_np
+from .state import OVERFLOW
 
 
 @ti.data_oriented
@@ -212,3 +213,111 @@ def brute_force_pairs(
             if j != i:
                 pairs.add((i, int(j)))
     return pairs
+
+
+@ti.data_oriented
+class ListLifecycle:
+    """The neighbour list's lifecycle inside the engine (a mixin of Engine): its age against the
+    reference shear flow, the decision to rebuild, binning, the build and, in serial mode, the
+    flattening into pairs shared among the team; the pairs copied out."""
+
+    def _alloc_list(self, scene, row_capacity: int) -> None:
+        # the list's age: drifts since its build, and the sum over those drifts of
+        # dt max_i |v_i - u_ref(y_i)| (d), the bound of age_list
+        self.since_build = ti.field(ti.i32, ())
+        self.list_travel = ti.field(ti.f64, ())
+        self.ref_u0, self.ref_y0, self.ref_rate = reference_shear(scene)
+        self.nl = NeighborList(self.n_flow, self.n_all, scene.box, scene.y_lo, 1.0 + self.skin,
+                               self.periodic_y, row_capacity, half=(self.mode == "serial"))
+
+    @ti.func
+    def age_list(self, w2max):
+        """Count one more drift in the list's age, w2max being the drift's largest
+        |v_i - u_ref(y_i)|^2; returns 1 when the list must be rebuilt before the forces.
+
+        With w_i = v_i - u_ref(y_i) and S the sum of dt max_i |w_i| over the drifts since the
+        build, every sphere has moved from the reference flow by at most S.  A pair not in the
+        list was r0 >= r_list = 1 + skin apart at the build; the reference flow (rate a) has
+        since moved it apart along x by a t times its y separation, at most |a| t (r0 + 2 S).
+        So its separation is at least r_list (1 - |a| t) - 2 S (1 + |a| t), and no contact is
+        missed while that stays above 1 (to first order in dt: u_ref is taken at the drift's
+        end).  With a = 0 this is the usual rule S < skin / 2."""
+        self.since_build[None] += 1
+        self.list_travel[None] += self.dt * ti.sqrt(w2max)
+        at = ti.abs(self.ref_rate) * self.dt * ti.cast(self.since_build[None], ti.f64)
+        left = self.nl.r_list * (1.0 - at) - 2.0 * self.list_travel[None] * (1.0 + at)
+        return 1 if left <= self.sigma else 0
+
+    @ti.func
+    def rebuild_body(self):
+        """Bin every sphere and rebuild every row (serial inside a serial kernel; as parallel
+        top-level loops when called directly from a kernel)."""
+        self.bin_spheres()
+        for i in range(self.n_flow):
+            self.nl.build_row(i, self.x, self.box)
+        if self.nl.overflowed_ti():
+            self.status[None] = OVERFLOW
+        elif ti.static(self.mode == "serial"):
+            self.nl.flatten_rows()
+            self.split_pairs()
+
+    @ti.func
+    def bin_spheres(self):
+        """Start a list build: reset the list's age and bin every sphere into its cell."""
+        self.nl.reset_needs()
+        self.since_build[None] = 0
+        self.list_travel[None] = 0.0
+        for c in range(self.nl.ncell):
+            self.nl.cell_count[c] = 0
+        for i in range(self.n_all):
+            self.nl.count_one(i, self.x[i])
+        for _ in range(1):  # one thread (a single iteration), also inside a parallel kernel
+            self.nl.prefix_sum()
+        for i in range(self.n_all):
+            self.nl.scatter_one(i)
+
+    @ti.func
+    def split_pairs(self):
+        """Share the flattened pairs among the team members in equal contiguous runs."""
+        n = self.nl.n_pairs[None]
+        for k in range(self.team + 1):
+            self.pair_lo[k] = ti.cast(ti.cast(n, ti.i64) * k // self.team, ti.i32)
+
+    def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(i, j) of the neighbour list, each flowing pair once (j > i) plus the wall partners."""
+        nl = self.nl
+        if self.mode == "serial":
+            n = int(nl.n_pairs[None])
+            pi, pj = np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32)
+            if n:
+                self._copy_pairs(n, pi, pj)
+            return pi.astype(np.int64), pj.astype(np.int64)
+        count, nbr = nl.count.to_numpy()[: self.n_flow], nl.nbr.to_numpy()[: self.n_flow]
+        i = np.repeat(np.arange(self.n_flow), count)
+        j = nbr[np.arange(nbr.shape[1])[None, :] < count[:, None]]
+        keep = j > i
+        return i[keep], j[keep]
+
+    @ti.kernel
+    def _copy_pairs(self, n: ti.i32, out_i: ti.types.ndarray(), out_j: ti.types.ndarray()):
+        ti.loop_config(serialize=True)
+        for p in range(n):
+            out_i[p] = self.nl.pair_i[p]
+            out_j[p] = self.nl.pair_j[p]
+
+
+def reference_shear(scene) -> "tuple[float, float, float]":
+    """(u0, y0, a) of the reference flow u_ref(y) = u0 + a (y - y0) along x that the neighbour
+    list's displacements are measured against: the straight line through the two walls' mean
+    heights and x-velocities (the rigid walls then do not age the list), or no flow where
+    there are not two walls or y is periodic.  Any (u0, y0, a) keeps the list correct; this
+    one keeps it valid longest in a shear cell."""
+    walls = scene.bumpy_walls
+    if scene.periodic_y or len(walls) != 2:
+        return 0.0, 0.0, 0.0
+    y0, y1 = walls[0].height, walls[1].height
+    u0, u1 = walls[0].velocity[0], walls[1].velocity[0]
+    if not y1 > y0:
+        return 0.0, 0.0, 0.0
+    return float(u0), float(y0), float((u1 - u0) / (y1 - y0))
+

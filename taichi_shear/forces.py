@@ -1,0 +1,165 @@
+"""Force assembly (a part of :class:`taichi_shear.engine.Engine`): the contact force of a listed
+pair (the law itself is :func:`taichi_shear.contact.normal_force`), the flat walls, each
+sphere's force buffer and, for a team of threads, every member's own buffers and wall sums,
+added in a fixed order (member 0, then the others) so a team's trajectory is the same run to
+run.
+"""
+
+import taichi as ti
+
+from .contact import normal_force
+from .space import displacement
+from .state import BOTTOM, ERR_OVERLAP, TOP, is_zero
+
+
+@ti.data_oriented
+class ForceAssembly:
+    """Pair, wall and buffer functions (a mixin of Engine)."""
+
+    def _alloc_team_buffers(self, dtype) -> None:
+        """Per-member force buffers (member 0 uses frc) and wall sums (member 0 uses
+        wall_force) of a team of threads."""
+        t = self.team
+        self.frc_extra = ti.Vector.field(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
+        self.wall_extra = ti.Vector.field(3, ti.f64, (max(1, t - 1), 2))
+
+    @ti.func
+    def predicted_velocity(self, j):
+        """v(t + dt) predicted from the half-step velocity and the old acceleration (wall spheres
+        move at their constant wall velocity)."""
+        v = self.v[j]
+        if j < self.n_flow:
+            v += self.half_dt * self.acc[j]
+        return v
+
+    @ti.func
+    def flat_wall_forces(self, y, vy):
+        """y-forces (rho_p d^2 V^2) of the bottom and top flat walls on a sphere at height y with
+        predicted y-velocity vy (zero when it does not touch them); branch-free."""
+        f_lo = ti.cast(0.0, self.dtype)
+        f_hi = ti.cast(0.0, self.dtype)
+        if ti.static(self.flat_walls):
+            d_lo = self.radius - (y - self.flat_lo)
+            f_lo = ti.select(d_lo > 0.0, normal_force(d_lo, vy, self.kn, self.gamma_wall), 0.0)
+            d_hi = self.radius - (self.flat_hi - y)
+            f_hi = ti.select(d_hi > 0.0, -normal_force(d_hi, -vy, self.kn, self.gamma_wall), 0.0)
+        return ti.Vector([f_lo, f_hi])
+
+    @ti.func
+    def flat_wall_force(self, y, vy):
+        f = self.flat_wall_forces(y, vy)
+        return f[0] + f[1]
+
+    @ti.func
+    def wall_add(self, t, w, f):
+        """Add f to wall w's force sum (team member t's own sum when t > 0)."""
+        if ti.static(self.team == 1):
+            self.wall_force[w] += ti.cast(f, ti.f64)
+        else:
+            if t == 0:
+                self.wall_force[w] += ti.cast(f, ti.f64)
+            else:
+                self.wall_extra[t - 1, w] += ti.cast(f, ti.f64)
+
+    @ti.func
+    def force_add(self, t, i, f):
+        """Add f to flowing sphere i's force buffer (team member t's own buffer when t > 0)."""
+        if ti.static(self.team == 1):
+            self.frc[i] += f
+        else:
+            if t == 0:
+                self.frc[i] += f
+            else:
+                self.frc_extra[t - 1, i] += f
+
+    @ti.func
+    def force_sum(self, i):
+        """(sphere i's summed force: member 0's buffer, then the other members' in order;
+        whether every buffer is empty: a sum of 0 from buffers that cancel is not)."""
+        f = self.frc[i]
+        empty = is_zero(f)
+        if ti.static(self.team > 1):
+            for k in ti.static(range(self.team - 1)):
+                fk = self.frc_extra[k, i]
+                f += fk
+                empty = empty & is_zero(fk)
+        return f, empty
+
+    @ti.func
+    def clear_extra_forces(self, i):
+        """Empty the other members' buffers of sphere i for the next step."""
+        if ti.static(self.team > 1):
+            for k in ti.static(range(self.team - 1)):
+                if not is_zero(self.frc_extra[k, i]):
+                    self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+
+    @ti.func
+    def total_force(self, i):
+        """Sphere i's summed force, emptying the other members' buffers for the next step."""
+        f, _ = self.force_sum(i)
+        self.clear_extra_forces(i)
+        return f
+
+    @ti.func
+    def init_force(self, i):
+        """Start sphere i's force buffer with the flat-wall force (the first term of its sum)."""
+        vy = self.predicted_velocity(i)[1]
+        self.frc[i] = ti.Vector([0.0, self.flat_wall_force(self.x[i][1], vy), 0.0], dt=self.dtype)
+
+    @ti.func
+    def flat_wall_reaction(self, t, f_lo, f_hi):
+        """Add minus the flat walls' y-forces on a sphere to the walls' sums."""
+        if ti.static(self.flat_walls):
+            if f_lo != 0.0:
+                self.wall_add(t, BOTTOM, ti.Vector([0.0, -f_lo, 0.0]))
+            if f_hi != 0.0:
+                self.wall_add(t, TOP, ti.Vector([0.0, -f_hi, 0.0]))
+
+    @ti.func
+    def pair_force(self, i, j, xi, react: ti.template(), t):
+        """Contact force on flowing sphere i (position xi) from sphere j; zero when they do not
+        touch.  With ``react`` (half list) f is also added to sphere i's buffer and -f to a
+        flowing j's (team member t's buffers).  Velocities are read only for a contact (most
+        listed pairs do not touch)."""
+        f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+        d = displacement(xi, self.x[j], self.box, self.periodic_y)
+        r2 = d.norm_sqr()
+        if r2 < self.sigma * self.sigma:
+            r = ti.sqrt(r2)
+            nij = d / r
+            delta = self.sigma - r
+            if delta > self.max_overlap:
+                self.fail(ERR_OVERLAP, i, delta)
+            gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
+            vn = (self.predicted_velocity(i) - self.predicted_velocity(j)).dot(nij)
+            f = normal_force(delta, vn, self.kn, gamma) * nij
+            if j >= self.n_flow:  # a wall sphere: its wall takes -f (time-summed for stresses)
+                self.wall_add(t, self.wall_of[j - self.n_flow], -f)
+            if ti.static(react):
+                self.force_add(t, i, f)
+                if j < self.n_flow:
+                    self.force_add(t, j, -f)
+        return f
+
+    @ti.func
+    def row_force_full(self, i):
+        """Full list: sphere i's started buffer plus the forces of its whole row."""
+        xi = self.x[i]
+        f = self.frc[i]
+        for m in range(self.nl.count[i]):
+            f += self.pair_force(i, self.nl.nbr[i, m], xi, False, 0)
+        self.frc[i] = f
+
+    @ti.func
+    def forces_serial(self):
+        """Half list, pair by pair in (i, j) order: the same summation order as the rows."""
+        for p in range(self.nl.n_pairs[None]):
+            i = self.nl.pair_i[p]
+            self.pair_force(i, self.nl.pair_j[p], self.x[i], True, 0)
+
+    @ti.func
+    def forces_member(self, t):
+        """Team member t's run of the pairs, into its own buffers."""
+        for p in range(self.pair_lo[t], self.pair_lo[t + 1]):
+            i = self.nl.pair_i[p]
+            self.pair_force(i, self.nl.pair_j[p], self.x[i], True, t)

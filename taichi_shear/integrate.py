@@ -1,0 +1,113 @@
+"""The integrator (a part of :class:`taichi_shear.engine.Engine`): velocity Verlet's drift and
+kick of one sphere, the quiet path of a sphere that touches nothing, the moves of the rigid wall
+spheres, and each sphere's deviation from the reference shear flow for the list's age.
+"""
+
+import taichi as ti
+
+from .space import wrap_position
+from .state import any_differ, is_zero
+
+
+@ti.data_oriented
+class Integrator:
+    """Drift and kick functions (a mixin of Engine)."""
+
+    @ti.func
+    def kick_one(self, i):
+        """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m."""
+        a = self.total_force(i) * self.inv_mass
+        self.acc[i] = a
+        self.v[i] += self.half_dt * a
+
+    @ti.func
+    def drift_flowing(self, i, kick, t):
+        """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
+        then the first half-kick and drift of the next, the guards, and its force buffer started
+        with the flat-wall force at the new position.  One pass over memory for both halves.
+        t: the team member doing it.  Returns |v - u_ref(y)|^2 (V^2) for :meth:`age_list`.
+
+        Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
+        and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
+        the full update gives it), tested with one branch; the rest take :meth:`drift_busy`."""
+        v, a = self.v[i], self.acc[i]
+        f, empty = self.force_sum(i)
+        x = self.x[i] + self.dt * v
+        quiet = (empty & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
+                 & (v.norm_sqr() * self.dt * self.dt <= self.half_skin * self.half_skin))
+        if ti.static(self.quiet_path):
+            if quiet:
+                self.x[i] = x
+            else:
+                x, v = self.drift_busy(i, kick, t, v, a, f)
+        else:  # every sphere by the full update (QUIET_PATH off: the tests' reference)
+            x, v = self.drift_busy(i, kick, t, v, a, f)
+        return self.flow_deviation2(x, v)
+
+    @ti.func
+    def drift_busy(self, i, kick, t, v, a, f):
+        """:meth:`drift_flowing` of a sphere that is not quiet, from its loaded v, acc and summed
+        force f; writes a field only where its value changes.  Returns the new (x, v)."""
+        self.clear_extra_forces(i)
+        if kick:
+            a_new = f * self.inv_mass
+            if any_differ(a_new, a):
+                self.acc[i] = a_new
+            a = a_new
+            v += self.half_dt * a
+        v += self.half_dt * a
+        self.v[i] = v
+        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        self.x[i] = x
+        self.check_sphere(i, x, v.norm_sqr())
+        fw = self.flat_wall_forces(x[1], v[1] + self.half_dt * a[1])
+        self.flat_wall_reaction(t, fw[0], fw[1])
+        f_start = ti.Vector([0.0, fw[0] + fw[1], 0.0], dt=self.dtype)
+        if any_differ(f_start, self.frc[i]):
+            self.frc[i] = f_start
+        return x, v
+
+    @ti.func
+    def inside_periodic(self, x):
+        """Whether x lies in [0, L) along every periodic axis (no wrap needed; NaN is not)."""
+        ok = (x[0] >= 0.0) & (x[0] < self.box[0]) & (x[2] >= 0.0) & (x[2] < self.box[2])
+        if ti.static(self.periodic_y):
+            ok = ok & (x[1] >= 0.0) & (x[1] < self.box[1])
+        return ok
+
+    @ti.func
+    def off_flat_walls(self, y):
+        """Whether a sphere at height y is clear of the flat walls (and so inside the cell)."""
+        ok = True
+        if ti.static(self.flat_walls):
+            ok = (y >= self.flat_lo + self.radius) & (y <= self.flat_hi - self.radius)
+        elif ti.static(not self.periodic_y):
+            ok = (y >= self.y_lo) & (y <= self.y_hi)
+        return ok
+
+    @ti.func
+    def drift_wall(self, i):
+        """Wall sphere i moves rigidly with its wall; returns |v - u_ref(y)|^2 (V^2)."""
+        v = self.v[i]
+        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        self.x[i] = x
+        return self.flow_deviation2(x, v)
+
+    @ti.func
+    def flow_deviation2(self, x, v):
+        """|v - u_ref(y)|^2 for a sphere at x with velocity v (u_ref: :func:`reference_shear`)."""
+        w = v
+        w[0] -= self.ref_u0 + self.ref_rate * (x[1] - self.ref_y0)
+        return w.norm_sqr()
+
+    @ti.func
+    def drift_range(self, lo, hi, wlo, whi, kick, t):
+        """Drift of flowing spheres lo..hi-1 and wall spheres wlo..whi-1 by one thread (the serial
+        mode; ``kick``: close the previous step first).  Returns the largest |v - u_ref(y)|^2
+        (V^2, f64) for :meth:`age_list`."""
+        w2 = ti.cast(0.0, self.dtype)
+        for i in range(lo, hi):
+            w2 = ti.max(w2, self.drift_flowing(i, kick, t))
+        for i in range(wlo, whi):
+            w2 = ti.max(w2, self.drift_wall(i))
+        return ti.cast(w2, ti.f64)
