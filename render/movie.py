@@ -64,8 +64,8 @@ class LiveViewer:
         sim.attach(every, self)
 
     def __call__(self, sim) -> None:
-        img = self.renderer.frame(sim.engine.positions(), sim.engine.velocities(), self.view,
-                                  self.coloring)
+        snap = sim.snapshot()
+        img = self.renderer.frame(snap.x, snap.v, self.view, self.coloring)
         self.movie.append(img)  # ffmpeg encodes in its own process
         self._write_latest(img)
 

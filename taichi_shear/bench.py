@@ -294,9 +294,9 @@ def main(argv: list[str] | None = None) -> int:
         lc = measure_launch_costs()
         print(f"kernel launch cost ({args.threads} thread(s)), us per launch: " +
               ", ".join(f"{k} {v:.1f}" for k, v in lc.items()))
-    nl = sim.engine.nl
-    print(f"neighbour-list builds: {nl.builds[None]} in {sim.step} steps "
-          f"({sim.step / max(nl.builds[None], 1):.0f} steps per build)")
+    builds = sim.engine.list_builds()
+    print(f"neighbour-list builds: {builds} in {sim.step} steps "
+          f"({sim.step / max(builds, 1):.0f} steps per build)")
     return 0
 
 

@@ -221,6 +221,14 @@ class ListLifecycle:
     reference shear flow, the decision to rebuild, binning, the build and, in serial mode, the
     flattening into pairs shared among the team; the pairs copied out."""
 
+    def list_builds(self) -> int:
+        """Neighbour-list builds so far."""
+        return int(self.nl.builds[None])
+
+    def list_need(self) -> int:
+        """The row capacity the last build needed (after an overflow: what to reallocate)."""
+        return int(self.nl.need_row[None])
+
     def _alloc_list(self, scene, row_capacity: int) -> None:
         # the list's age: drifts since its build, and the sum over those drifts of
         # dt max_i |v_i - u_ref(y_i)| (d), the bound of age_list

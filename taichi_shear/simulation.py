@@ -121,28 +121,16 @@ class Simulation:
                         self.params.run.max_overlap, backend.dtype(self.params.run.precision),
                         self.mode, row_cap, self.team)
 
-    def _fresh_engine(self, old: E.Engine, state: dict, wall: np.ndarray) -> E.Engine:
-        """A new engine (self.row_capacity, self.team) holding ``state`` (x, v, acc, step) and
-        the wall sums ``wall``, with the old engine's build count and wall-sum start."""
-        new = self._new_engine(self.row_capacity)
-        new.load(state["x"], state["v"], state["acc"])
-        new.steps[None] = state["step"]
-        new.nl.builds[None] = old.nl.builds[None]
-        new.wall_force.from_numpy(wall)
-        new.wall_steps0 = old.wall_steps0
-        return new
-
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""
         old = self.engine
-        self.row_capacity = max(self.row_capacity, int(math.ceil(old.nl.need_row[None] * GROWTH)))
+        self.row_capacity = max(self.row_capacity, int(math.ceil(old.list_need() * GROWTH)))
         self.overflows += 1
         good = old.good_state()  # the new backup: the last good state and its wall sums
-        new = self._fresh_engine(old, good, good["wall_force"])
-        new.keep_good()
-        new.load(old.positions(), old.velocities(), old.accelerations())
-        new.steps[None] = old.steps[None]
-        new.wall_force.from_numpy(old.wall_force.to_numpy())
+        now = {"x": old.positions(), "v": old.velocities(), "acc": old.accelerations(),
+               "step": old.step_count(), "wall": old.wall_sums()[0]}
+        new = self._new_engine(self.row_capacity)
+        new.take_over(old, good, good["wall_force"], now)
         self.engine = new
         new.finish_interrupted_step()
 
@@ -154,7 +142,8 @@ class Simulation:
         old = self.engine
         good = old.good_state()
         self.team = 1
-        self.engine = new = self._fresh_engine(old, good, good["wall_force"])
+        self.engine = new = self._new_engine(self.row_capacity)
+        new.take_over(old, good, good["wall_force"])
         new.rebuild()
         new.keep_good()
         warnings.warn(f"run.threads = {self.params.run.threads}: the threads did not run "
@@ -186,7 +175,7 @@ class Simulation:
 
     @property
     def step(self) -> int:
-        return int(self.engine.steps[None])
+        return self.engine.step_count()
 
     @property
     def time(self) -> float:
@@ -247,10 +236,10 @@ class Simulation:
             done = self.engine.advance(chunk)
             self.timings["run_s"] += time.perf_counter() - t0
             self.timings["steps"] += done
-            if self.engine.status[None] == E.OVERFLOW:
-                self.engine.status[None] = E.OK
+            if self.engine.status_code() == E.OVERFLOW:
+                self.engine.clear_status()
                 self._grow()
-            elif self.engine.status[None] == E.ERR_TEAM:
+            elif self.engine.status_code() == E.ERR_TEAM:
                 self._one_thread()
                 continue
             self._raise_on_guard()
@@ -268,7 +257,7 @@ class Simulation:
         return self.timing_summary()
 
     def _raise_on_guard(self) -> None:
-        code = self.engine.status[None]
+        code = self.engine.status_code()
         if code == E.OK:
             return
         good = self.engine.good_state()
@@ -280,9 +269,9 @@ class Simulation:
 
             saved = os.path.join(self.out, "last_good.npz")
             write_state(saved, self.state_arrays(snap), self.meta())
-        raise SimulationError(self.step + 1, int(self.engine.err_index[None]),
-                              E.STATUS_TEXT.get(code, f"status {code}"),
-                              float(self.engine.err_value[None]), saved)
+        _, sphere, value = self.engine.failure()
+        raise SimulationError(self.step + 1, sphere, E.STATUS_TEXT.get(code, f"status {code}"),
+                              value, saved)
 
     # ------------------------------------------------------------------ reporting
     def state_arrays(self, snap: Snapshot) -> dict:
@@ -310,7 +299,7 @@ class Simulation:
                       "mean_volume_fraction": sc.mean_volume_fraction, **sc.info},
             "backend": self.backend,
             "mode": self.mode,
-            "neighbor_list": {"builds": int(self.engine.nl.builds[None]),
+            "neighbor_list": {"builds": self.engine.list_builds(),
                               "row_capacity": self.row_capacity, "overflows": self.overflows},
             "step": self.step,
             "time": self.time,

@@ -173,3 +173,38 @@ class EngineState:
     def forces(self) -> np.ndarray:
         """Contact forces (n_flow, 3) of the last force evaluation."""
         return self._vectors(self.frc, self.n_flow)
+
+    # ------------------------------------------------------------------ the driver's view
+    def step_count(self) -> int:
+        """Steps completed."""
+        return int(self.steps[None])
+
+    def status_code(self) -> int:
+        """The first guard that fired since the last clear (OK = 0 when none)."""
+        return int(self.status[None])
+
+    def failure(self) -> tuple[int, int, float]:
+        """(status code, sphere, value) of the guard that fired."""
+        return int(self.status[None]), int(self.err_index[None]), float(self.err_value[None])
+
+    def clear_status(self) -> None:
+        """Back to OK (after the driver has handled an overflow)."""
+        self.status[None] = OK
+
+    def take_over(self, other, state: dict, wall: np.ndarray, now: dict | None = None) -> None:
+        """Carry a run over from ``other`` (an engine of the same scene with another capacity or
+        team): ``state`` (x, v, acc, step) and the wall sums ``wall`` become this engine's last
+        good state, ``now`` (the same keys and ``wall``) its current one if given (else the good
+        one), with other's list-build count and wall-sum start.  Taichi compiles an engine's
+        kernels for its own fields, so a new list capacity means a new engine; this is the one
+        place its state moves across."""
+        self.load(state["x"], state["v"], state["acc"])
+        self.steps[None] = state["step"]
+        self.nl.builds[None] = other.nl.builds[None]
+        self.wall_force.from_numpy(wall)
+        self.wall_steps0 = other.wall_steps0
+        if now is not None:
+            self.keep_good()
+            self.load(now["x"], now["v"], now["acc"])
+            self.steps[None] = now["step"]
+            self.wall_force.from_numpy(now["wall"])
