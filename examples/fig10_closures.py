@@ -13,7 +13,6 @@ Writes <out>/fig10.png and <out>/fig10.csv (nu, p/T, s/(T^1/2 u'), f1, f2).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -24,9 +23,9 @@ from ekt import table1
 
 def measured(run_dir: str):
     """(nu, p/T, s/(T^1/2 u'), e) per slice of a finished run."""
-    with np.load(os.path.join(run_dir, "profile.npz")) as z:
-        prof = {k: z[k] for k in z.files if k != "header"}
-        meta = json.loads(str(z["header"]))
+    from taichi_shear.folder import RunFolder
+
+    prof, meta = RunFolder(run_dir).table("profile")
     m = meta["measurements"]
     p = 0.5 * (m["p_bottom"] + m["p_top"])
     s = 0.5 * (m["s_bottom"] + m["s_top"])

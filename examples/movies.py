@@ -47,7 +47,8 @@ def continue_with_movie(case_dir: str, path: str, view: str, coloring: str, fram
     writer = MovieWriter(path)
     try:
         for _ in range(frames):
-            writer.append(renderer.frame(sim.engine.positions(), sim.engine.velocities(), view,
+            snap = sim.snapshot()
+            writer.append(renderer.frame(snap.x, snap.v, view,
                                          coloring))
             sim.run(every)
     finally:

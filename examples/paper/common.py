@@ -13,7 +13,6 @@ Units: lengths in d, velocities in V, T in V^2, stresses in rho_p V^2 (PHYSICS.m
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -135,16 +134,15 @@ def dem_label(runs) -> str:
 
 def load_case(folder: str) -> Case | None:
     """A finished run in ``folder`` (summary.json, profile.npz, timeseries.npz), or None."""
-    paths = [os.path.join(folder, f) for f in ("summary.json", "profile.npz", "timeseries.npz")]
-    if not all(os.path.exists(p) for p in paths):
+    from taichi_shear.folder import RunFolder
+
+    if not os.path.isdir(folder):
         return None
-    with open(paths[0]) as fh:
-        summary = json.load(fh)
-    arrays = []
-    for p in paths[1:]:
-        with np.load(p) as z:
-            arrays.append({k: z[k] for k in z.files if k != "header"})
-    return Case(os.path.basename(folder.rstrip("/")), summary, arrays[0], arrays[1])
+    run = RunFolder(folder)
+    profile, series = run.profile(), run.series()
+    if run.summary is None or profile is None or series is None:
+        return None
+    return Case(os.path.basename(folder.rstrip("/")), run.summary, profile, series)
 
 
 def cases_for(names: list[str], args) -> dict[str, Case]:
