@@ -464,18 +464,23 @@ def trajectory_hash(p: Params) -> str:
     return hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def load_toml(path: str) -> Params:
-    """Read a scene file (TOML) into unvalidated Params (call validate())."""
+def read_toml(path: str, what: str = "scene file") -> dict:
+    """The tables of a TOML file; a missing, binary or malformed file is a ParameterError that
+    names it (``what``: "scene file", "sweep file")."""
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
-        raise ParameterError(f"{path}: not a text (TOML) scene file: {exc}") from exc
+        raise ParameterError(f"{path}: not a text (TOML) {what}: {exc}") from exc
     except OSError as exc:
-        raise ParameterError(f"scene file {path}: {exc.strerror or exc}") from exc
-    return Params.from_dict(data)
+        raise ParameterError(f"{what} {path}: {exc.strerror or exc}") from exc
+
+
+def load_toml(path: str) -> Params:
+    """Read a scene file (TOML) into unvalidated Params (call validate())."""
+    return Params.from_dict(read_toml(path))
 
 
 def field_index() -> dict[str, tuple[str, dataclasses.Field]]:

@@ -53,11 +53,18 @@ import shutil
 import signal
 import sys
 import time
-import tomllib
 import uuid
 
 from . import io
-from .params import SECTIONS, ParameterError, Params, to_toml, trajectory_diff, trajectory_hash
+from .params import (
+    SECTIONS,
+    ParameterError,
+    Params,
+    read_toml,
+    to_toml,
+    trajectory_diff,
+    trajectory_hash,
+)
 
 INDEX_FIELDS = ("name", "state", "attempts", "step", "steady_step", "e", "psi", "n",
                 "nu_mean_profile", "T", "p_bottom", "s_bottom", "slip_bottom", "trapped_bottom",
@@ -92,13 +99,7 @@ def load_sweep(path: str, results: str | None = None
                ) -> tuple[str, list[tuple[str, Params]], dict]:
     """(results folder, [(case name, validated Params with run.out set)], cluster table);
     ``results`` replaces the file's results folder."""
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"{path}: not a text (TOML) file: {exc}") from exc
+    data = read_toml(path, "sweep file")
     unknown = set(data) - {"results", "base", "case", "cluster"}
     if unknown:
         raise ParameterError(f"{path}: unknown keys {sorted(unknown)}; allowed: results, base, "

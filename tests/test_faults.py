@@ -205,7 +205,8 @@ INJECT = textwrap.dedent("""
                 time.sleep(120)  # killed here, mid-write
         return real_open(path, mode, newline)
 
-    io.atomic_open = atomic_open
+    from ekt import files
+    io.atomic_open = files.atomic_open = atomic_open  # state files, and tables and JSON
     from taichi_shear.cli import main
     sys.exit(main(sys.argv[5:]))
 """)

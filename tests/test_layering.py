@@ -81,12 +81,15 @@ def test_the_import_graph_has_no_cycle():
 
 @pytest.mark.parametrize("mod, forbidden", [
     ("ekt", ("taichi_shear", "render", "taichi")), ("ekt.cli", ("taichi_shear", "render", "taichi")),
-    ("render.plots", ("taichi_shear",)), ("render.views", ("taichi_shear",)),
-    ("render.movie", ("taichi_shear",)), ("taichi_shear", ("render",)),
+    ("render.plots", ("taichi_shear",)), ("render.views", tuple(DRIVER)),
+    ("render.movie", tuple(DRIVER)), ("taichi_shear", ("render",)),
     ("taichi_shear.runner", ("render",)),
 ])
 def test_a_fresh_import_loads_only_what_it_should(mod, forbidden):
-    code = (f"import sys, {mod}; print(sorted({{k.split('.')[0] for k in sys.modules}} & "
+    """What a fresh interpreter holds after importing ``mod``: none of ``forbidden`` (packages,
+    or the driver's modules)."""
+    code = (f"import sys, {mod}; print(sorted({{k for k in sys.modules}} & "
+            f"{{f for f in {set(forbidden)!r}}} | {{k.split('.')[0] for k in sys.modules}} & "
             f"{set(forbidden)!r}))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
