@@ -69,3 +69,55 @@ def collisions(partner: str, e: float, e_wall: float | None = None, speed: float
     if not ended.all():
         raise RuntimeError("some collisions did not finish within max_steps")
     return -v_after / v_before, steps_in * sim.dt, sim
+
+
+SAMPLES_PER_TAU = 40
+LATE = 4.0
+"""The clustering measure of :func:`cooling_run` is taken at LATE tau (T about T0 / 25)."""
+
+
+def cell_variance_ratio(x: np.ndarray, side: float, per_cell: float = 10.0) -> float:
+    """Variance over mean of the sphere counts in cubic cells holding ``per_cell`` spheres on
+    average: about S(0) (< 1) for a homogeneous fluid, well above 1 for clusters."""
+    k = max(1, int(round((len(x) / per_cell) ** (1.0 / 3.0))))
+    idx = np.floor(np.mod(x, side) / side * k).astype(int).clip(0, k - 1)
+    counts = np.bincount((idx[:, 0] * k + idx[:, 1]) * k + idx[:, 2], minlength=k**3)
+    return float(counts.var() / counts.mean())
+
+
+def cooling_run(e: float, nu: float, n: int, seed: int, late: bool) -> dict:
+    """One run of the homogeneous cooling state (a periodic box from a Maxwellian at T0 = 1):
+    the cooling-rate coefficient A fitted to 1/sqrt(T) over the first Haff time tau, beside
+    Enskog's (ekt.cooling), and the clustering measure at t = 0 and, with ``late``, at LATE
+    tau.  Returns the numbers and the sampled (t, T)."""
+    from ekt.cooling import haff_coefficient, haff_time
+
+    p = Params.from_dict({"scene": {"kind": "box", "n": n, "phi": nu, "temperature": 1.0,
+                                    "seed": seed},
+                          "contact": {"e": e}, "run": {"progress": False, "skin": 0.1}})
+    sim = Simulation(p.validate())
+    tau = haff_time(1.0, nu, e)
+    every = max(1, int(tau / sim.dt / SAMPLES_PER_TAU))
+    ts, temps = [], []
+
+    def sample(s):
+        _, v = s.flowing()
+        w = v - v.mean(axis=0)
+        ts.append(s.time)
+        temps.append(float(np.einsum("ij,ij->", w, w)) / (3 * len(w)))
+
+    sample(sim)
+    sim.attach(every, sample)
+    sim.advance(every * SAMPLES_PER_TAU)
+    t, T = np.array(ts), np.array(temps)
+    a_meas = 2.0 * np.polyfit(t, 1.0 / np.sqrt(T), 1)[0]
+    side = sim.scene.box[0]
+    start = cell_variance_ratio(sim.scene.x, side)
+    end = float("nan")
+    if late:
+        sim.advance(every * int(SAMPLES_PER_TAU * (LATE - 1.0)))
+        end = cell_variance_ratio(sim.flowing()[0], side)
+    a_th = haff_coefficient(nu, e)
+    return {"e": e, "nu": nu, "n": n, "seed": seed, "tau": tau, "A_theory": a_th,
+            "A_measured": a_meas, "ratio": a_meas / a_th, "clustering_start": start,
+            "clustering_late": end, "t": np.array(ts), "T": np.array(temps)}

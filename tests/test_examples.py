@@ -175,3 +175,12 @@ def test_script_api_example(tmp_path):
     summary = json.loads((tmp_path / "job" / "summary.json").read_text())
     t_hand = float(by_hand.split("mean T ")[1].split()[0])
     assert t_hand == pytest.approx(summary["measurements"]["T"], rel=1e-3)  # printed to 4 digits
+
+
+def test_haff_cooling_quick(tmp_path):
+    r = subprocess.run([sys.executable, os.path.join(EXAMPLES, "haff_cooling.py"), "--quick",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rows = np.genfromtxt(tmp_path / "cooling.csv", delimiter=",", names=True)
+    assert len(rows) == 2 and np.all(np.abs(rows["ratio"] - 1) < 0.1)
+    assert (tmp_path / "haff.png").stat().st_size > 1000
