@@ -217,6 +217,12 @@ def cmd_ekt(argv: list[str]) -> int:
     return ekt_main(argv)
 
 
+def cmd_export(argv: list[str]) -> int:
+    from .export import main as export_main
+
+    return export_main(argv)
+
+
 def cmd_view(argv: list[str]) -> int:
     from .viewer import main as view_main
 
@@ -224,13 +230,14 @@ def cmd_view(argv: list[str]) -> int:
 
 
 COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt,
-            "movie": cmd_movie, "plot": cmd_plot, "sweep": cmd_sweep, "view": cmd_view}
+            "movie": cmd_movie, "plot": cmd_plot, "sweep": cmd_sweep, "view": cmd_view,
+            "export": cmd_export}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
-        print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep,view} ...\n"
+        print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep,view,export} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"
               "  params  list every parameter with its default, range and unit\n"
@@ -238,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
               "  movie   render saved snapshots into an MP4 (taichi-shear movie --help)\n"
               "  plot    a run's profiles with EKT curves (taichi-shear plot --help)\n"
               "  sweep   many runs on Dask, resumable (taichi-shear sweep --help)\n"
-              "  view    watch a run or a sweep in a local web page (taichi-shear view --help)",
+              "  view    watch a run or a sweep in a local web page (taichi-shear view --help)\n"
+              "  export  a saved state as a LAMMPS data file (taichi-shear export --help)",
               file=sys.stderr if argv and argv[0] not in ("-h", "--help") else sys.stdout)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
     t0 = time.perf_counter()

@@ -78,3 +78,30 @@ def test_arch_gpu_runs_the_parallel_path_or_falls_back_to_the_cpu(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "parallel" and summary["step"] == 300
     assert summary["backend"]["backend"] in ("x64", "arm64", "cuda", "vulkan")
+
+
+def test_export_writes_a_lammps_data_file_of_the_exact_state(tmp_path):
+    """The paper's cell as LAMMPS reads it: 3132 flowing atoms of type 1, 170 + 170 wall atoms
+    of types 2 and 3, positions and velocities exactly the saved ones (17 digits), the box."""
+    from taichi_shear.export import read_lammps_data
+
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "taichi_shear.cli", "run", "--steps", "200",
+                        "--init", "linear", "--out", str(out), "--progress", "false"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = tmp_path / "cell.data"
+    r = subprocess.run([sys.executable, "-m", "taichi_shear.cli", "export",
+                        str(out / "final_state.npz"), "--lammps", str(data)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    state, _ = read_state(str(out / "final_state.npz"))
+    got = read_lammps_data(str(data))
+    assert list(np.bincount(got["type"])[1:]) == [3132, 170, 170]
+    assert list(got["id"]) == list(range(1, len(state["x"]) + 1))
+    np.testing.assert_array_equal(got["x"], state["x"])
+    np.testing.assert_array_equal(got["v"], state["v"])
+    assert got["box"] == {"x": (0.0, 20.0), "y": (-1.0, 19.0), "z": (0.0, 10.0)}
+    bad = subprocess.run([sys.executable, "-m", "taichi_shear.cli", "export", str(data),
+                          "--lammps", str(tmp_path / "x.data")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
