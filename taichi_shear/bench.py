@@ -49,11 +49,35 @@ def run_lammps(script: str, steps: int) -> dict[int, float]:
     return out
 
 
-def make_params(arch: str, threads: int, mode: str, precision: str, skin: float):
+PAPER_N, PAPER_LX, PAPER_LZ = 3132, 20.0, 10.0
+
+
+def cell_size(n: int) -> tuple[float, float]:
+    """(lx, lz) of a cell holding n flowing spheres at the paper's density (same gap H = 18,
+    the paper's aspect ratio): the paper's cell widened by sqrt(n / 3132) in x and z."""
+    k = (n / PAPER_N) ** 0.5
+    return PAPER_LX * k, PAPER_LZ * k
+
+
+def rss_bytes() -> int:
+    """This process's resident memory (bytes), from /proc (0 where it cannot be read)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
+                n: int = PAPER_N):
     from .params import Params
 
+    lx, lz = cell_size(n)
     p = Params.from_dict({
-        "scene": {"kind": "shear", "n": 3132, "psi": "pi/5", "init": "linear",
+        "scene": {"kind": "shear", "n": n, "lx": lx, "lz": lz, "psi": "pi/5", "init": "linear",
                   "init_fluct": 0.1, "seed": 12345},
         "contact": {"kn": 2e5, "e": 0.7},
         "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
@@ -191,6 +215,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=20000, help="timed steps per repeat")
     ap.add_argument("--equil", type=int, default=20000, help="untimed equilibration steps")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--n", type=int, default=PAPER_N,
+                    help="flowing spheres: the paper's cell (3132) widened in x and z at its "
+                         "density (25000, 200000, 1000000: scaling in N)")
     # the run's own parameters, with their types and ranges taken from the schema
     for flag, name in (("--arch", "run.arch"), ("--threads", "run.threads"),
                        ("--mode", "run.mode"), ("--precision", "run.precision"),
@@ -233,10 +260,21 @@ def main(argv: list[str] | None = None) -> int:
     mi = machine_info()
     print(f"machine: {mi['processor']}, {mi['cores']} cores, Python {mi['python']}, "
           f"{time.strftime('%Y-%m-%d %H:%M')}")
-    sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin))
+    rss0, t_setup = rss_bytes(), time.perf_counter()
+    sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin,
+                                 args.n))
+    t_setup = time.perf_counter() - t_setup
+    per_sphere = (rss_bytes() - rss0) / len(sim.scene.x)
+    lx, lz = cell_size(args.n)
+    print(f"cell: N = {sim.scene.n_flow} flowing + {sim.scene.n_wall} wall spheres, "
+          f"{lx:.1f} x 18 x {lz:.1f} d; set-up {t_setup:.1f} s; memory {per_sphere:,.0f} bytes "
+          f"a sphere (resident, after set-up and JIT)")
     print(f"taichi: arch {sim.backend['backend']}, mode {sim.mode}, threads {args.threads}, "
           f"{args.precision}, skin {args.skin}, dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
           f"{sim.dt:.4g}")
+    if args.n != PAPER_N and not args.no_lammps and args.lammps_bench:
+        print("LAMMPS peer not run: its bench.sh times the paper's cell only")
+        args.no_lammps = True
     sim.run(args.equil)
     try:
         script = None if args.no_lammps else find_lammps_bench(args.lammps_bench)
