@@ -31,7 +31,7 @@ def test_a_dilute_nearly_elastic_gas_cools_at_the_enskog_rate():
     the first Sonine correction is below 0.1 % at e = 0.98, Enskog's molecular chaos is good to
     about 1 % at nu = 0.05, and at t_c/30 a binary collision's restitution is within 0.25 % of e
     (docs/accuracy.md).  A damping off by a factor 1.1 (restitution 0.978 instead of 0.98)
-    would already shift the rate by 11 %."""
+    would already shift the rate by about 10 %."""
     from taichi_shear.validate import cooling_run
 
     ratios = [cooling_run(0.98, 0.05, 1000, seed, late=False)["ratio"] for seed in (1, 2, 3)]
