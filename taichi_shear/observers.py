@@ -67,7 +67,7 @@ class Measurements:
     def __call__(self, sim) -> None:
         step = sim.step
         profile = step % self.profile_every == 0 and step >= self.average_from
-        self.sample(sim.snapshot(pairs=profile))
+        self.sample(sim.snapshot(pairs=profile, acc=False))
 
     def sample(self, snap: Snapshot) -> None:
         """Take one sample from a snapshot (of a live run or a saved one): the time series

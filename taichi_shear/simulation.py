@@ -181,14 +181,15 @@ class Simulation:
     def time(self) -> float:
         return self.step * self.dt
 
-    def snapshot(self, pairs: bool = False) -> Snapshot:
+    def snapshot(self, pairs: bool = False, acc: bool = True) -> Snapshot:
         """Copy of the state at a step boundary (the one place a Snapshot of a live run is
-        built): positions, velocities, accelerations, the wall sums and, if ``pairs``, the
-        neighbour list's candidate pairs."""
+        built): positions, velocities, the wall sums, the accelerations (unless ``acc`` is
+        False: the measurements do not need them) and, if ``pairs``, the neighbour list's
+        candidate pairs."""
         eng = self.engine
         sums, steps = eng.wall_sums()
         return Snapshot(eng.positions(), eng.velocities(), self.scene.n_flow, self.step,
-                        self.time, eng.accelerations(), sums, steps,
+                        self.time, eng.accelerations() if acc else None, sums, steps,
                         eng.listed_pairs() if pairs else None)
 
     def wall_impulse(self) -> tuple[np.ndarray, int]:
