@@ -17,6 +17,16 @@ from . import io
 from .scenes import Scene
 
 
+def read_json(path: str):
+    """The JSON document in ``path``, or None if it is absent or unreadable (files are written
+    atomically, so a reader never meets half of one)."""
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
 class RunFolder:
     """A run's folder: ``summary`` (dict or None while the run goes on), ``live`` (live.json or
     None), and readers of its tables, states, scene and snapshots."""
@@ -32,11 +42,7 @@ class RunFolder:
         return os.path.join(self.path, name)
 
     def _json(self, name: str):
-        try:
-            with open(self.file(name)) as fh:
-                return json.load(fh)
-        except (OSError, ValueError):
-            return None
+        return read_json(self.file(name))
 
     @property
     def state(self) -> str:

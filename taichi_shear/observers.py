@@ -64,10 +64,12 @@ class Measurements:
             self.wall_prev, self.wall_prev_steps = sim.wall_impulse()  # the interval starts here
 
     # ------------------------------------------------------------------ sampling
+    def profile_due(self, step: int) -> bool:
+        """Whether ``step`` takes a profile sample (every profile_every from average_from on)."""
+        return step % self.profile_every == 0 and step >= self.average_from
+
     def __call__(self, sim) -> None:
-        step = sim.step
-        profile = step % self.profile_every == 0 and step >= self.average_from
-        self.sample(sim.snapshot(pairs=profile, acc=False))
+        self.sample(sim.snapshot(pairs=self.profile_due(sim.step), acc=False))
 
     def sample(self, snap: Snapshot) -> None:
         """Take one sample from a snapshot (of a live run or a saved one): the time series
@@ -92,7 +94,7 @@ class Measurements:
         self._track_trapping(status, step)
         for k in SERIES:
             self.series[k].append(row[k])
-        if step % self.profile_every == 0 and step >= self.average_from:
+        if self.profile_due(step):
             self._sample_profile(snap)
 
     def _track_trapping(self, status: np.ndarray, step: int) -> None:

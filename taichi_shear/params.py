@@ -270,6 +270,13 @@ class RunParams:
     movie_width: int = spec(1280, int, lo=16, hi=8192, doc="live frame width (pixels)")
     movie_height: int = spec(720, int, lo=16, hi=8192, doc="live frame height (pixels)")
 
+    def section(self, name: str) -> dict:
+        """The values of one section of :data:`RUN_SECTIONS` ("integrator", "backend",
+        "output", "live")."""
+        if name not in RUN_SECTIONS:
+            raise KeyError(f"no run section {name!r}; sections: {', '.join(RUN_SECTIONS)}")
+        return {k: getattr(self, k) for k in RUN_SECTIONS[name]}
+
 
 SCENE_KIND_FIELDS = {
     "shear": ("n", "psi", "lx", "lz", "h", "wall", "init", "init_fluct", "wall_speed",
@@ -293,16 +300,6 @@ writes, and the live viewer.  A scene file keeps them in one flat [run] table (t
 unique), ``taichi-shear params`` lists them by section, and ``RunParams.section(name)`` gives
 one as a dict."""
 
-
-def _run_section(self, name: str) -> dict:
-    """The values of one section of :data:`RUN_SECTIONS` ("integrator", "backend", "output",
-    "live")."""
-    if name not in RUN_SECTIONS:
-        raise KeyError(f"no run section {name!r}; sections: {', '.join(RUN_SECTIONS)}")
-    return {k: getattr(self, k) for k in RUN_SECTIONS[name]}
-
-
-RunParams.section = _run_section
 
 SECTIONS = {"scene": SceneParams, "contact": ContactParams, "run": RunParams}
 
@@ -541,7 +538,6 @@ def parameter_option(ap, flag: str, name: str, default=None, help_text: str | No
             raise argparse.ArgumentTypeError(str(exc)) from exc
         return value
 
-    parse.__name__ = name  # argparse names the parameter in its error message
     shown = f.default if default is None else default
     ap.add_argument(flag, type=parse, default=shown, metavar="VALUE" if not m["choices"] else
                     "{" + ",".join(m["choices"]) + "}",

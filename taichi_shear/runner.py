@@ -157,27 +157,25 @@ class Job:
             for sig in previous:
                 signal.signal(sig, ask_stop)
         try:
-            self._run_phases()
-        except RunInterrupted:
-            self.checkpoint()
-            self._final_status("stopped")
-            self.lock.release()
-            raise
-        except BaseException:
-            self._final_status("failed")
-            self.lock.release()
-            raise
-        finally:
-            if handlers:
-                for sig, handler in previous.items():
-                    signal.signal(sig, handler)
-            if self.live:
-                self.live.close()  # the movie is playable whatever stopped the run
-        try:
+            try:
+                self._run_phases()
+            finally:
+                if handlers:
+                    for sig, handler in previous.items():
+                        signal.signal(sig, handler)
+                if self.live:
+                    self.live.close()  # the movie is playable whatever stopped the run
             self.checkpoint()
             summary = self.write_outputs()
             self._final_status("done")
             return summary
+        except RunInterrupted:
+            self.checkpoint()
+            self._final_status("stopped")
+            raise
+        except BaseException:
+            self._final_status("failed")
+            raise
         finally:
             self.lock.release()
 
@@ -307,12 +305,12 @@ def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) 
     if int(state["step"]) < 0 or int(state["wall_steps"]) < 0:
         raise io.StateFileError(f"{path}: negative step count")
     if meas is not None:
-        wanted = set(meas.state()) - OPTIONAL_MEASUREMENT_KEYS
+        fresh = meas.state()
+        wanted = set(fresh) - OPTIONAL_MEASUREMENT_KEYS
         have = {k[2:] for k in state if k.startswith("m_")}
         if wanted - have:
             raise io.StateFileError(f"{path}: the measurements' state is incomplete (missing "
                                     f"{sorted(wanted - have)[:3]})")
-        fresh = meas.state()
         for k in wanted & have:
             # series grow with the run: only their trailing axes (slices) and the per-sphere
             # arrays' lengths must match this scene

@@ -188,8 +188,9 @@ class Simulation:
         candidate pairs."""
         eng = self.engine
         sums, steps = eng.wall_sums()
-        return Snapshot(eng.positions(), eng.velocities(), self.scene.n_flow, self.step,
-                        self.time, eng.accelerations() if acc else None, sums, steps,
+        step = self.step
+        return Snapshot(eng.positions(), eng.velocities(), self.scene.n_flow, step,
+                        step * self.dt, eng.accelerations() if acc else None, sums, steps,
                         eng.listed_pairs() if pairs else None)
 
     def wall_impulse(self) -> tuple[np.ndarray, int]:

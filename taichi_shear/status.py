@@ -60,10 +60,9 @@ class LiveStatus:
                "params": _params(sim)}
         if job.meas is not None:
             res = job.meas.results()
-            doc["series"] = _decimated(res["series"])
+            doc["series"] = decimated_series(res["series"])
             doc["samples"] = res["samples"]
-            doc["profile"] = ({k: _list(res["profile"][k]) for k in _profile_keys(res["profile"])}
-                              if res["samples"] else None)
+            doc["profile"] = profile_lists(res["profile"]) if res["samples"] else None
         io.write_json(self.path, doc)
 
 
@@ -74,17 +73,20 @@ def _params(sim) -> dict:
             "out": sim.out}
 
 
-def _profile_keys(prof: dict) -> list[str]:
-    return [k for k in prof if k.split("_err")[0] in PROFILE_KEYS]
+def profile_lists(prof: dict) -> dict:
+    """The PROFILE_KEYS columns of a profile (and their errors) as JSON lists."""
+    return {k: json_list(v) for k, v in prof.items() if k.split("_err")[0] in PROFILE_KEYS}
 
 
-def _decimated(series: dict) -> dict:
+def decimated_series(series: dict) -> dict:
+    """A time series with at most SERIES_POINTS evenly spaced samples, as JSON lists."""
     n = len(series["step"])
     idx = np.unique(np.linspace(0, n - 1, min(n, SERIES_POINTS)).astype(int)) if n else []
-    return {k: _list(np.asarray(v)[idx]) for k, v in series.items()}
+    return {k: json_list(np.asarray(v)[idx]) for k, v in series.items()}
 
 
-def _list(a) -> list:
+def json_list(a) -> list:
+    """An array as a list of floats, NaN and inf as None (JSON has neither)."""
     return [_finite(float(x)) for x in np.asarray(a, float).ravel()]
 
 

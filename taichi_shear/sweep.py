@@ -244,23 +244,23 @@ def run_case(name: str, pdict: dict, stop_name: str | None) -> dict:
         return {"name": name, "state": "done", "step": None, "reason": ""}
     if state == "changed":
         return {"name": name, "state": "failed", "step": None, "reason": reason}
-    os.makedirs(out, exist_ok=True)
-    io.remove_stale_temporaries(out)
-    with io.atomic_open(os.path.join(out, CASE_FILE)) as fh:
-        fh.write(f"# sweep case {name}: taichi-shear run {CASE_FILE} reruns it alone\n")
-        fh.write(to_toml(p))
-    attempt = _record_worker(out)
-    _log(out, f"attempt {attempt} ({state}) on {os.uname().nodename} pid {os.getpid()}")
     try:
-        # a "new" case may hold what an earlier failed attempt left (run.log, last_good.npz)
+        # the job checks and locks the folder and clears stray temporaries; a "new" case may
+        # hold what an earlier failed attempt left (last_good.npz): overwritten
         job = Job(p, resume=out if state == "resumable" else None, overwrite=state == "new")
+        with io.atomic_open(os.path.join(out, CASE_FILE)) as fh:
+            fh.write(f"# sweep case {name}: taichi-shear run {CASE_FILE} reruns it alone\n")
+            fh.write(to_toml(p))
+        attempt = _record_worker(out)
+        _log(out, f"attempt {attempt} ({state}) on {os.uname().nodename} pid {os.getpid()}")
         job.sim.attach(p.run.steps_per_launch, _Reporter(name, p.run.steps, stop))
         summary = job.run()
     except RunInterrupted as exc:
         _log(out, f"stopped at step {exc.step} with a checkpoint")
         return {"name": name, "state": "stopped", "step": exc.step, "reason": ""}
     except (SimulationError, ParameterError, ValueError, OSError) as exc:  # FolderLocked too
-        _log(out, f"failed: {exc}")
+        if os.path.isdir(out):
+            _log(out, f"failed: {exc}")
         return {"name": name, "state": "failed", "step": None,
                 "reason": f"{type(exc).__name__}: {exc}"}
     _log(out, f"done at step {summary['step']}")

@@ -35,8 +35,8 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
-from .folder import RunFolder
-from .status import LIVE, PROFILE_KEYS, SERIES_POINTS
+from .folder import RunFolder, read_json
+from .status import LIVE, decimated_series, json_list, profile_lists
 
 FILE_TYPES = {".png": "image/png", ".json": "application/json", ".csv": "text/csv",
               ".txt": "text/plain", ".log": "text/plain", ".mp4": "video/mp4"}
@@ -70,18 +70,6 @@ def folder_kind(root: str) -> str:
     return "empty"
 
 
-def _read_json(path: str):
-    try:
-        with open(path) as fh:
-            return json.load(fh)
-    except (OSError, ValueError):
-        return None
-
-
-def _clean(values) -> list:
-    return [float(v) if math.isfinite(float(v)) else None for v in np.asarray(values).ravel()]
-
-
 def run_report(folder: str, ekt_cache: dict | None = None) -> dict:
     """What the page shows of one run folder: state, progress, series, profile, EKT, frame."""
     run = RunFolder(folder)
@@ -104,13 +92,9 @@ def run_report(folder: str, ekt_cache: dict | None = None) -> dict:
                          "psi": sc.get("psi"), "H": sc.get("H"), "n": sc.get("n_flow")}
         series = run.series()
         if series:
-            n = len(series["step"])
-            idx = np.unique(np.linspace(0, n - 1, min(n, SERIES_POINTS)).astype(int)) \
-                if n else []
-            rep["series"] = {k: _clean(v[idx]) for k, v in series.items()}
+            rep["series"] = decimated_series(series)
         prof = run.profile()
-        rep["profile"] = ({k: _clean(v) for k, v in prof.items()
-                           if k.split("_err")[0] in PROFILE_KEYS} if prof else None)
+        rep["profile"] = profile_lists(prof) if prof else None
     frame = "latest.png" if os.path.exists(os.path.join(folder, "latest.png")) else \
         "profile.png" if os.path.exists(os.path.join(folder, "profile.png")) else None
     rep["frame"] = frame
@@ -133,8 +117,8 @@ def _ekt_overlay(rep: dict, cache: dict) -> dict | None:
         from ekt import solve
 
         r = solve(key[0], key[1], key[3], key[2], bc="corrected")
-        cache[key] = ({"y": _clean(r.y), "nu": _clean(r.nu), "u": _clean(r.u),
-                       "T": _clean(r.T), "du": _clean(np.gradient(r.u, r.y)),
+        cache[key] = ({"y": json_list(r.y), "nu": json_list(r.nu), "u": json_list(r.u),
+                       "T": json_list(r.T), "du": json_list(np.gradient(r.u, r.y)),
                        "s_over_p": r.s_over_p, "message": r.message} if r.success
                       else {"message": r.message})
     return cache[key]
@@ -142,12 +126,12 @@ def _ekt_overlay(rep: dict, cache: dict) -> dict | None:
 
 def sweep_report(root: str) -> dict:
     """The sweep's index rows, each with its case's live state and progress."""
-    rows = _read_json(os.path.join(root, "index.json")) or []
+    rows = read_json(os.path.join(root, "index.json")) or []
     out = []
     for row in rows:
         name = str(row.get("name"))
         folder = safe_path(root, name)
-        live = _read_json(os.path.join(folder, LIVE)) if folder else None
+        live = read_json(os.path.join(folder, LIVE)) if folder else None
         item = {k: row.get(k) for k in ("name", "state", "attempts", "step", "T", "p_bottom",
                                         "s_bottom", "wall_s", "slip_bottom", "reason")}
         if live and live.get("state") == "running":
