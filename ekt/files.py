@@ -40,10 +40,19 @@ def atomic_open(path: str, mode: str = "w", newline: str | None = None):
         raise
 
 
-def _umask() -> int:
-    mask = os.umask(0)
+def _read_umask() -> int:
+    mask = os.umask(0)  # the only way to read it is to set it: done once, at import
     os.umask(mask)
     return mask
+
+
+_UMASK = _read_umask()
+"""The process's umask, read once: reading it sets it for a moment, which another thread
+creating a file at that moment would see."""
+
+
+def _umask() -> int:
+    return _UMASK
 
 
 def write_json(path: str, data: dict) -> None:

@@ -23,7 +23,6 @@ import numpy as np
 from ekt.files import (  # noqa: F401  (the one atomic writer; re-exported for our callers)
     TMP_PREFIX,
     _jsonable,
-    _umask,
     atomic_open,
     write_json,
     write_table,
@@ -183,7 +182,7 @@ class FolderLock:
         import fcntl
 
         self.path, self.fd = path, None
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the kernel applies the umask
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
