@@ -86,7 +86,6 @@ QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "500ms",
     "distributed.admin.system-monitor.interval": "2s",
-    "distributed.worker.daemon": False,
 }
 """Dask settings of the local workers: a simulation shares its core with its worker's event
 loop, and Dask's statistical profiler (a stack sample every 10 ms) and 20 ms loop ticks cost a
