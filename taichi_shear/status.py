@@ -47,13 +47,13 @@ class LiveStatus:
     def write(self, state: str) -> None:
         """Write live.json now with ``state``."""
         sim, job = self.job.sim, self.job
-        now = time.perf_counter()
-        if self.last_step is not None and now > self.last_clock and sim.step > self.last_step:
-            self.rate = (sim.step - self.last_step) / (now - self.last_clock)
-        self.last_step, self.last_clock, self.last_t = sim.step, now, now
+        now, step = time.perf_counter(), sim.step
+        if self.last_step is not None and now > self.last_clock and step > self.last_step:
+            self.rate = (step - self.last_step) / (now - self.last_clock)
+        self.last_step, self.last_clock, self.last_t = step, now, now
         target = job.target_step()
-        left = max(0, target - sim.step)
-        doc = {"state": state, "step": sim.step, "target": target, "time": sim.time,
+        left = max(0, target - step)
+        doc = {"state": state, "step": step, "target": target, "time": step * sim.dt,
                "steps_per_s": self.rate,
                "eta_s": left / self.rate if self.rate > 0 and state == "running" else None,
                "T": _finite(sim.mean_temperature()), "updated": time.time(),
