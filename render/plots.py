@@ -20,8 +20,11 @@ def plot_run(path: str, profile: dict, x: np.ndarray, v: np.ndarray, scene) -> N
     fig, axes = plt.subplots(1, 4, figsize=(15, 4.2),
                              gridspec_kw={"width_ratios": [2.2, 1, 1, 1]})
     ax = axes[0]
-    sc = ax.scatter(x[:, 0], x[:, 1], c=v[:, 0], s=6, cmap="viridis", vmin=0.0,
-                    vmax=max(1.0, scene.wall_speed))
+    lo, hi = 0.0, max(1.0, scene.wall_speed)
+    if scene.shear_rate:  # a sliding box: u runs from -U/2 to U/2
+        hi = 0.5 * scene.shear_rate * scene.box[1]
+        lo = -hi
+    sc = ax.scatter(x[:, 0], x[:, 1], c=v[:, 0], s=6, cmap="viridis", vmin=lo, vmax=hi)
     walls = scene.x[scene.n_flow:]
     ax.scatter(walls[:, 0], walls[:, 1], s=6, c="0.5")
     ax.set(xlim=(0, scene.box[0]), ylim=(scene.y_lo, scene.y_hi), aspect="equal",

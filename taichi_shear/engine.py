@@ -55,6 +55,7 @@ from .contact import SPHERE_MASS
 from .forces import ForceAssembly
 from .integrate import Integrator
 from .neighbors import ListLifecycle, reference_shear  # noqa: F401  (re-exported)
+from .space import EngineSpace
 from .state import (  # noqa: F401  (re-exported: the driver and the tests read them here)
     ERR_FAST,
     ERR_LEFT_CELL,
@@ -77,7 +78,7 @@ QUIET_PATH = True  # False: every sphere's drift takes the full update (a refere
 
 
 @ti.data_oriented
-class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
+class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle, Team):
     """One simulation's engine: its parts (state.py, forces.py, integrate.py, the list's
     lifecycle in neighbors.py, team.py) and, here, the schedules that put them together: the
     serial mode's persistent kernel (one thread or a team) and the parallel mode's loops.
@@ -130,6 +131,7 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
         self.row_capacity = row_capacity
         # the parts' fields, each allocated by its part
         self._alloc_state(scene, dtype)
+        self._alloc_space(scene)
         self._alloc_list(scene, row_capacity)
         self._alloc_team_buffers(dtype)
         self._alloc_team()
@@ -144,7 +146,7 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
         gen = self.barrier(gen, BINNED)
         n = 0
         for i in range(lo, hi):
-            self.nl.build_row(i, self.x, self.box)
+            self.nl.build_row(i, self.x, self.box, self.member_shift(t))
             n += self.nl.count[i]
         self.member_rows[t] = n
         gen = self.barrier(gen, ROWS)
@@ -158,8 +160,10 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
         lo, hi = self.share(t, self.n_flow)
         wlo, whi = self.share(t, self.n_all - self.n_flow)
         gen = ti.atomic_add(self.bar_gen[None], 0)
+        step0 = self.steps[None]  # read before any member's first FORCES barrier counts a step
         for s in range(nsteps):
             if self.decision[None] == OK:
+                self.set_shift(t, step0 + s + 1)
                 self.wmax_member[t] = self.drift_range(lo, hi, self.n_flow + wlo,
                                                        self.n_flow + whi, s > 0, t)
                 gen = self.barrier(gen, DRIFTED)
@@ -196,6 +200,10 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
         (``close`` True: after a reallocation, whose buffers did not survive)."""
         ti.loop_config(serialize=True)
         for _ in range(1):
+            ahead = 0
+            if ti.static(close):
+                ahead = 1  # the interrupted step's drift was done
+            self.set_shift(0, self.steps[None] + ahead)
             self.rebuild_body()
             if self.status[None] == OK:
                 for i in range(self.n_flow):
@@ -212,13 +220,14 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
     @ti.kernel
     def _kick_drift_parallel(self, kick: ti.i32) -> ti.i32:
         """One drift of every sphere; returns 1 when the list must be rebuilt."""
+        self.set_shift(0, self.steps[None] + 1)
         w2 = 0.0
         for i in range(self.n_all):
             d2 = 0.0
             if i < self.n_flow:
                 d2 = ti.cast(self.drift_flowing(i, kick != 0, 0), ti.f64)
             else:
-                d2 = ti.cast(self.drift_wall(i), ti.f64)
+                d2 = ti.cast(self.drift_wall(i, 0), ti.f64)
             ti.atomic_max(w2, d2)
         return self.age_list(w2)
 
@@ -263,12 +272,17 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
             self._kick_parallel()
         return done
 
+    @ti.kernel
+    def _set_shift_now(self, ahead: ti.i32):
+        self.set_shift(0, self.steps[None] + ahead)
+
     def _restart(self, close: bool) -> None:
         """Rebuild, start the buffers, sum the forces, then prime (``close`` False) or close
         the interrupted step (True): :meth:`_restart_serial`, or the same in parallel loops."""
         if self.mode == "serial":
             self._restart_serial(close)
             return
+        self._set_shift_now(1 if close else 0)
         self._rebuild_parallel()
         if self.status[None] == OK:
             self._init_forces_parallel()
@@ -288,13 +302,15 @@ class Engine(EngineState, ForceAssembly, Integrator, ListLifecycle, Team):
     def _rebuild_serial(self):
         ti.loop_config(serialize=True)
         for _ in range(1):
+            self.set_shift(0, self.steps[None])
             self.rebuild_body()
 
     def rebuild(self) -> None:
-        """Rebuild the neighbour list now (nothing else changes)."""
+        """Rebuild the neighbour list now, at a step boundary (nothing else changes)."""
         if self.mode == "serial":
             self._rebuild_serial()
         else:
+            self._set_shift_now(0)
             self._rebuild_parallel()
 
     def advance(self, nsteps: int) -> int:

@@ -8,7 +8,6 @@ run.
 import taichi as ti
 
 from .contact import normal_force
-from .space import displacement
 from .state import BOTTOM, ERR_OVERLAP, TOP, is_zero
 
 
@@ -122,7 +121,8 @@ class ForceAssembly:
         flowing j's (team member t's buffers).  Velocities are read only for a contact (most
         listed pairs do not touch)."""
         f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
-        d = displacement(xi, self.x[j], self.box, self.periodic_y)
+        xj = self.x[j]
+        d = self.pair_displacement(xi, xj, t)
         r2 = d.norm_sqr()
         if r2 < self.sigma * self.sigma:
             r = ti.sqrt(r2)
@@ -131,7 +131,8 @@ class ForceAssembly:
             if delta > self.max_overlap:
                 self.fail(ERR_OVERLAP, i, delta)
             gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
-            vn = (self.predicted_velocity(i) - self.predicted_velocity(j)).dot(nij)
+            vn = self.relative_velocity(self.predicted_velocity(i), self.predicted_velocity(j),
+                                        xi, xj).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
             if j >= self.n_flow:  # a wall sphere: its wall takes -f (time-summed for stresses)
                 self.wall_add(t, self.wall_of[j - self.n_flow], -f)

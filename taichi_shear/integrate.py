@@ -5,7 +5,6 @@ spheres, and each sphere's deviation from the reference shear flow for the list'
 
 import taichi as ti
 
-from .space import wrap_position
 from .state import any_differ, is_zero
 
 
@@ -56,8 +55,8 @@ class Integrator:
             a = a_new
             v += self.half_dt * a
         v += self.half_dt * a
+        x, v = self.wrap_state(self.x[i] + self.dt * v, v, t)
         self.v[i] = v
-        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
         self.x[i] = x
         self.check_sphere(i, x, v.norm_sqr())
         fw = self.flat_wall_forces(x[1], v[1] + self.half_dt * a[1])
@@ -86,10 +85,10 @@ class Integrator:
         return ok
 
     @ti.func
-    def drift_wall(self, i):
+    def drift_wall(self, i, t):
         """Wall sphere i moves rigidly with its wall; returns |v - u_ref(y)|^2 (V^2)."""
         v = self.v[i]
-        x = wrap_position(self.x[i] + self.dt * v, self.box, self.periodic_y)
+        x, _ = self.wrap_state(self.x[i] + self.dt * v, v, t)
         self.x[i] = x
         return self.flow_deviation2(x, v)
 
@@ -109,5 +108,5 @@ class Integrator:
         for i in range(lo, hi):
             w2 = ti.max(w2, self.drift_flowing(i, kick, t))
         for i in range(wlo, whi):
-            w2 = ti.max(w2, self.drift_wall(i))
+            w2 = ti.max(w2, self.drift_wall(i, t))
         return ti.cast(w2, ti.f64)

@@ -134,24 +134,33 @@ def candidate_pairs(x_all: np.ndarray, n_flow: int, box, periodic_y: bool):
 
 
 def contact_list(x_all: np.ndarray, v_all: np.ndarray, n_flow: int, box, periodic_y: bool,
-                 kn: float, gamma_pp: float, gamma_wall: float, pairs=None):
+                 kn: float, gamma_pp: float, gamma_wall: float, pairs=None, space=None,
+                 dissipation: bool = False):
     """Contacts of flowing spheres i with spheres j (flowing j > i, or wall):
     (r_ij (m, 3), f_ij (m, 3) force on i, y_i, y_j), the dashpot taken with the snapshot's
-    velocities.  ``pairs`` = candidate (i, j) arrays (e.g. the engine's list); default: a k-d
-    tree search (:func:`candidate_pairs`)."""
+    velocities.  ``pairs`` = candidate (i, j) arrays (e.g. the engine's list; needed for a
+    sliding box); default: a k-d tree search (:func:`candidate_pairs`).  ``space``: a
+    :class:`taichi_shear.space.Box` at the snapshot's step (a sliding box's image offset and
+    velocity); default the plain box.  With ``dissipation``, a fifth item: each contact's
+    dashpot power gamma_n v_n^2 (rho_p d^3 V^3 / d)."""
     from .contact import normal_force_np
-    from .space import displacement_np
+    from .space import Box
 
+    if space is None:
+        space = Box(tuple(box), 0.0, periodic_y)
     i, j = pairs if pairs is not None else candidate_pairs(x_all, n_flow, box, periodic_y)
-    d = displacement_np(x_all[i], x_all[j], box, periodic_y)
+    d = space.displacement(x_all[i], x_all[j])
     r = np.sqrt(np.einsum("ij,ij->i", d, d))
     touch = r < 1.0
     i, j, d, r = i[touch], j[touch], d[touch], r[touch]
     n = d / r[:, None]
-    vn = np.einsum("ij,ij->i", v_all[i] - v_all[j], n)
+    dv = v_all[i] - v_all[j]
+    dv[:, 0] -= space.image_velocity_x(x_all[i], x_all[j])
+    vn = np.einsum("ij,ij->i", dv, n)
     gamma = np.where(j < n_flow, gamma_pp, gamma_wall)
     fmag = normal_force_np(1.0 - r, vn, kn, gamma)
-    return d, fmag[:, None] * n, x_all[i, 1], x_all[i, 1] - d[:, 1]
+    out = (d, fmag[:, None] * n, x_all[i, 1], x_all[i, 1] - d[:, 1])
+    return out + (gamma * vn * vn,) if dissipation else out
 
 
 def local_mean_velocity(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20):
@@ -248,3 +257,72 @@ def slip_velocities(y: np.ndarray, u: np.ndarray, h: float, wall_speed: float = 
     u0 = u[0] - (u[1] - u[0]) * (y[0] - 0.0) / (y[1] - y[0])
     uh = u[-1] + (u[-1] - u[-2]) * (h - y[-1]) / (y[-1] - y[-2])
     return float(u0), float(wall_speed - uh)
+
+
+def cell_variance_ratio(x: np.ndarray, side: float, per_cell: float = 10.0) -> float:
+    """Variance over mean of the sphere counts in cubic cells holding ``per_cell`` spheres on
+    average (a cube of side ``side``): about S(0) (< 1) for a homogeneous fluid, well above 1
+    for clusters."""
+    k = max(1, int(round((len(x) / per_cell) ** (1.0 / 3.0))))
+    idx = np.floor(np.mod(x, side) / side * k).astype(int).clip(0, k - 1)
+    counts = np.bincount((idx[:, 0] * k + idx[:, 1]) * k + idx[:, 2], minlength=k**3)
+    return float(counts.var() / counts.mean())
+
+
+def y_images(x: np.ndarray, v: np.ndarray, space, reach: float):
+    """Positions and velocities (n, 3) of the spheres of a y-periodic box plus the images
+    (above and below) of those within ``reach`` of its y faces: an image above sits at
+    (x + shift, y + Ly) and moves at v + U e_x (space.Box; U = 0 unless sliding).  Returns
+    (x, v, index of the sphere each row is)."""
+    lx, ly, _ = space.lengths
+    lo, hi = x[:, 1] - space.y_lo < reach, x[:, 1] - space.y_lo > ly - reach
+    up, down = x[lo].copy(), x[hi].copy()
+    up[:, 0], up[:, 1] = (up[:, 0] + space.shift) % lx, up[:, 1] + ly
+    down[:, 0], down[:, 1] = (down[:, 0] - space.shift) % lx, down[:, 1] - ly
+    vu, vd = v[lo].copy(), v[hi].copy()
+    vu[:, 0] += space.image_speed
+    vd[:, 0] -= space.image_speed
+    idx = np.concatenate([np.arange(len(x)), np.nonzero(lo)[0], np.nonzero(hi)[0]])
+    return np.vstack([x, up, down]), np.vstack([v, vu, vd]), idx
+
+
+def pair_distance_counts(x: np.ndarray, space, edges: np.ndarray) -> np.ndarray:
+    """Ordered pairs (i, j != i) of spheres x (n, 3) of a y-periodic (possibly sliding) box
+    whose minimum-image distance falls in each shell [edges[k], edges[k+1]) (edges > 0, below
+    half the box): a k-d tree over the spheres and their y images (:func:`y_images`), periodic
+    in x and z."""
+    from scipy.spatial import cKDTree
+
+    lx, ly, lz = space.lengths
+    reach = float(edges[-1])
+    xa, _, _ = y_images(x, np.zeros_like(x), space, reach)
+    big = 4.0 * ly + 4.0 * reach  # y is not periodic for the tree: the images stand in for it
+    size = [lx, big, lz]
+
+    def fold(q):
+        return np.column_stack([q[:, 0] % lx, q[:, 1] - space.y_lo + reach + 1.0, q[:, 2] % lz])
+
+    real, every = cKDTree(fold(x), boxsize=size), cKDTree(fold(xa), boxsize=size)
+    below = real.count_neighbors(every, np.nextafter(np.asarray(edges, float), 0.0))
+    return np.diff(below).astype(np.int64)
+
+
+def contact_value(edges: np.ndarray, counts: np.ndarray, n: int, volume: float,
+                  fit_bins: int | None = None) -> float:
+    """g(r -> 1+), the radial distribution at contact, of n spheres in ``volume`` (d^3) from
+    the mean ordered pair counts per snapshot in the shells between ``edges``
+    (:func:`pair_distance_counts`), extrapolated to r = 1 by a least-squares line through
+    ln g(r) over the first ``fit_bins`` shells (all by default), weighted by the counts: near
+    contact g falls off about exponentially, steeply in dense flows."""
+    edges = np.asarray(edges, float)
+    shell = 4.0 / 3.0 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
+    ideal = n * (n / volume) * shell  # ordered pairs of an ideal gas in each shell
+    g = np.asarray(counts, float) / ideal
+    k = len(g) if fit_bins is None else fit_bins
+    r = 0.5 * (edges[1:] + edges[:-1])[:k]
+    ok = g[:k] > 0
+    if ok.sum() < 2:
+        return float("nan")
+    w = np.sqrt(np.asarray(counts, float)[:k][ok])  # Poisson: sd(ln g) ~ 1 / sqrt(count)
+    a, b = np.polyfit(r[ok] - 1.0, np.log(g[:k][ok]), 1, w=w)
+    return float(np.exp(b))

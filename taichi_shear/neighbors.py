@@ -31,7 +31,8 @@ class NeighborList:
     """Cell grid and Verlet list fields for ``n_flow`` flowing spheres among ``n_all`` spheres.
 
     box: (Lx, Ly, Lz) with the binned y range [y_lo, y_lo + Ly]; r_list: list radius (d);
-    half: keep a flowing pair only in the row of its lower index (serial mode).
+    half: keep a flowing pair only in the row of its lower index (serial mode); sliding: a
+    Lees-Edwards box, whose cells across the y boundary are offset along x by the image shift.
     """
 
     def __init__(
@@ -44,12 +45,14 @@ class NeighborList:
         periodic_y: bool,
         row_capacity: int,
         half: bool = False,
+        sliding: bool = False,
     ):
         self.n_flow, self.n_all = n_flow, n_all
         self.origin = (0.0, float(y_lo), 0.0)
         self.r_list = float(r_list)
         self.periodic_y = periodic_y
         self.half = half
+        self.sliding = bool(sliding)
         dims = [max(1, int(math.floor(b / r_list))) for b in box]
         for k in (0, 2) + ((1,) if periodic_y else ()):
             if dims[k] < 3:
@@ -125,14 +128,14 @@ class NeighborList:
         return c
 
     @ti.func
-    def scan_range(self, i, lo, hi, n, xs: ti.template(), box):
+    def scan_range(self, i, lo, hi, n, xs: ti.template(), box, shift):
         """Add the spheres by_cell[lo:hi] within r_list of sphere i to row i (kept sorted by
         index); n is the row length so far, returned updated (beyond the capacity: overflow)."""
         r2max = self.r_list * self.r_list
         for s in range(lo, hi):
             j = self.by_cell[s]
             if (j > i) if ti.static(self.half) else (j != i):
-                d = displacement(xs[i], xs[j], box, self.periodic_y)
+                d = displacement(xs[i], xs[j], box, shift, self.periodic_y, self.sliding)
                 if d.norm_sqr() < r2max:
                     if n < self.row_capacity:
                         k = n
@@ -147,29 +150,52 @@ class NeighborList:
         return n
 
     @ti.func
-    def build_row(self, i, xs: ti.template(), box):
+    def column_x(self, x, box, shift, cross):
+        """Cell column along x around which row i's partners lie in the cell row ``cross``
+        (+1: across the top, -1: across the bottom, 0: inside): a sliding box's images there
+        are offset by the shift, so the column is that of x - cross shift."""
+        c = self.cell_coords(x)[0]
+        if ti.static(self.sliding):
+            if cross != 0:
+                xs = x[0] - cross * shift
+                if xs >= box[0]:
+                    xs -= box[0]
+                elif xs < 0.0:
+                    xs += box[0]
+                c = ti.min(ti.max(ti.cast(ti.floor(xs / self.cell_size[0]), ti.i32), 0),
+                           self.dims[0] - 1)
+        return c
+
+    @ti.func
+    def build_row(self, i, xs: ti.template(), box, shift):
         """Fill row i with every sphere within r_list of sphere i (the 27 cells around it, as
-        one contiguous range per (x, y) column when the z neighbours do not wrap)."""
+        one contiguous range per (x, y) column when the z neighbours do not wrap); ``shift``:
+        a sliding box's image offset."""
         ci = self.cell_coords(xs[i])
         n = 0
         nz = self.dims[2]
         for ox in range(-1, 2):
-            cx = self.wrap_cell(ci[0] + ox, 0)
             for oy in range(-1, 2):
                 cy = ci[1] + oy
+                cross = 0
                 if ti.static(self.periodic_y):
+                    if cy < 0:
+                        cross = -1
+                    elif cy >= self.dims[1]:
+                        cross = 1
                     cy = self.wrap_cell(cy, 1)
+                cx = self.wrap_cell(self.column_x(xs[i], box, shift, cross) + ox, 0)
                 if cy >= 0 and cy < self.dims[1]:
                     base = self.cell_index(cx, cy, 0)
                     if ci[2] >= 1 and ci[2] <= nz - 2:
                         lo = self.cell_start[base + ci[2] - 1]
                         hi = self.cell_start[base + ci[2] + 2]
-                        n = self.scan_range(i, lo, hi, n, xs, box)
+                        n = self.scan_range(i, lo, hi, n, xs, box, shift)
                     else:
                         for oz in range(-1, 2):
                             c = base + self.wrap_cell(ci[2] + oz, 2)
                             n = self.scan_range(i, self.cell_start[c], self.cell_start[c + 1],
-                                                n, xs, box)
+                                                n, xs, box, shift)
         self.count[i] = ti.min(n, self.row_capacity)
         ti.atomic_max(self.need_row[None], n)
 
@@ -201,13 +227,14 @@ class NeighborList:
 
 
 def brute_force_pairs(
-    x: np.ndarray, n_flow: int, box, r_cut: float, periodic_y: bool
+    x: np.ndarray, n_flow: int, box, r_cut: float, periodic_y: bool, shift: float = 0.0
 ) -> "set[tuple[int, int]]":
     """All (i, j), i a flowing sphere and j any other sphere, with minimum-image distance below
-    r_cut: the O(N^2) reference the Verlet list is tested against."""
+    r_cut (``shift``: a sliding box's image offset): the O(N^2) reference the Verlet list is
+    tested against."""
     pairs = set()
     for i in range(n_flow):
-        d = displacement_np(x[i], x, box, periodic_y)
+        d = displacement_np(x[i], x, box, periodic_y, shift)
         r2 = np.einsum("ij,ij->i", d, d)
         for j in np.nonzero(r2 < r_cut * r_cut)[0]:
             if j != i:
@@ -236,7 +263,8 @@ class ListLifecycle:
         self.list_travel = ti.field(ti.f64, ())
         self.ref_u0, self.ref_y0, self.ref_rate = reference_shear(scene)
         self.nl = NeighborList(self.n_flow, self.n_all, scene.box, scene.y_lo, 1.0 + self.skin,
-                               self.periodic_y, row_capacity, half=(self.mode == "serial"))
+                               self.periodic_y, row_capacity, half=(self.mode == "serial"),
+                               sliding=self.sliding)
 
     @ti.func
     def age_list(self, w2max):
@@ -262,7 +290,7 @@ class ListLifecycle:
         top-level loops when called directly from a kernel)."""
         self.bin_spheres()
         for i in range(self.n_flow):
-            self.nl.build_row(i, self.x, self.box)
+            self.nl.build_row(i, self.x, self.box, self.member_shift(0))
         if self.nl.overflowed_ti():
             self.status[None] = OVERFLOW
         elif ti.static(self.mode == "serial"):
@@ -319,7 +347,12 @@ def reference_shear(scene) -> "tuple[float, float, float]":
     list's displacements are measured against: the straight line through the two walls' mean
     heights and x-velocities (the rigid walls then do not age the list), or no flow where
     there are not two walls or y is periodic.  Any (u0, y0, a) keeps the list correct; this
-    one keeps it valid longest in a shear cell."""
+    one keeps it valid longest in a shear cell.  A sliding (Lees-Edwards) box's reference is
+    its imposed shear u = shear_rate (y - y_mid), which its images continue across y: a
+    sphere's deviation from it does not change when it wraps."""
+    box = scene.space
+    if box.sliding:
+        return 0.0, float(scene.y_lo + 0.5 * scene.box[1]), float(box.shear_rate)
     walls = scene.bumpy_walls
     if scene.periodic_y or len(walls) != 2:
         return 0.0, 0.0, 0.0

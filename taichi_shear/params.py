@@ -26,6 +26,14 @@ from . import units as U
 from .units import SPHERE_VOLUME
 
 
+PHI_MAX = 0.68
+"""Largest volume fraction the schema admits for the box scenes (d^3/d^3); the placer's own
+capacity for the given n (scenes.lattice_capacity) is checked as well."""
+IMPOSED_STEP_SHARE = 0.5
+"""Share of the drift guard's bound (skin/2 per step) that the fastest imposed velocity of a
+simple-shear box, shear_rate L/2, may use; the rest is left to the velocity fluctuations."""
+
+
 class ParameterError(ValueError):
     """A parameter is unknown, of the wrong type or outside its allowed range."""
 
@@ -157,7 +165,8 @@ class SceneParams:
     """What is simulated."""
 
     kind: str = spec("shear", str, choices=U.SCENE_KINDS,
-                     doc="shear: the paper's cell; binary: one collision; box: periodic box")
+                     doc="shear: the paper's cell; binary: one collision; box: periodic box; "
+                         "simple_shear: a Lees-Edwards box")
     n: int = spec(3132, int, lo=0, hi=10_000_000, doc="number of flowing spheres (shear, box)")
     psi: float = spec(math.pi / 5, "angle", lo=0.0, hi=math.pi / 2, lo_open=True, hi_open=True,
                       unit="rad", doc="wall bumpiness, sin(psi) = (1 + l)/2")
@@ -179,7 +188,10 @@ class SceneParams:
                          doc="binary collision impact parameter")
     copies: int = spec(1, int, lo=1, hi=10_000,
                        doc="binary: side-by-side collisions, their onsets spread over one step")
-    phi: float = spec(0.3, float, lo=0.0, hi=0.6, lo_open=True, doc="box volume fraction")
+    phi: float = spec(0.3, float, lo=0.0, hi=PHI_MAX, lo_open=True,
+                      doc="box volume fraction (box, simple_shear)")
+    shear_rate: float = spec(1.0, float, lo=0.0, hi=1e4, lo_open=True, unit="V/d",
+                             doc="simple_shear: imposed shear rate du/dy of the sliding box")
     temperature: float = spec(1.0, float, lo=0.0, hi=100.0, lo_open=True, unit="V^2",
                               doc="box initial granular temperature")
     seed: int = spec(0, int, lo=0, hi=2**63 - 1, doc="random seed of the placement and noise")
@@ -283,6 +295,7 @@ SCENE_KIND_FIELDS = {
               "flat_walls", "seed"),
     "binary": ("partner", "speed", "impact", "copies"),
     "box": ("n", "phi", "temperature", "seed"),
+    "simple_shear": ("n", "phi", "shear_rate", "init_fluct", "seed"),
 }
 """The scene parameters each kind reads (besides ``kind``); another kind's parameter set away
 from its default is an error, never silently ignored."""
@@ -387,20 +400,46 @@ class Params:
                 raise ParameterError(
                     f"scene.n = {s.n} is more than fit between the walls of this cell: allowed "
                     f"[0, {cap}] for lx = {s.lx:g}, lz = {s.lz:g}, h = {s.h:g}")
-        elif s.kind == "box":
-            if s.n < 1:
-                raise ParameterError("scene.n = 0 is outside the allowed range [1, ...] for a box")
-            side = (s.n * SPHERE_VOLUME / s.phi) ** (1 / 3)
-            if side < 3 * r_list:
-                raise ParameterError(
-                    f"scene.n = {s.n} at scene.phi = {s.phi:g} makes a box of side {side:.3g}, "
-                    f"below 3 neighbour-list radii ({3 * r_list:g}); allowed: scene.n >= "
-                    f"{math.ceil((3 * r_list) ** 3 * s.phi / SPHERE_VOLUME)}")
-            cap = scenes.lattice_capacity(side, side, side, True)
-            if s.n > cap:
-                raise ParameterError(
-                    f"scene.phi = {s.phi:g} is above what the placer reaches for n = {s.n} "
-                    f"(at most {cap} spheres in that box)")
+        elif s.kind in ("box", "simple_shear"):
+            side = self._check_box_side(r_list)
+            if s.kind == "simple_shear":
+                self._check_shear_rate(side)
+
+    def _check_box_side(self, r_list: float) -> float:
+        """The box scenes' side (d) for scene.n and scene.phi, checked against the cell grid
+        and the placer's capacity."""
+        from . import scenes  # NumPy only
+
+        s = self.scene
+        if s.n < 1:
+            raise ParameterError(f"scene.n = 0 is outside the allowed range [1, ...] for a "
+                                 f"{s.kind!r} scene")
+        side = (s.n * SPHERE_VOLUME / s.phi) ** (1 / 3)
+        if side < 3 * r_list:
+            raise ParameterError(
+                f"scene.n = {s.n} at scene.phi = {s.phi:g} makes a box of side {side:.3g}, "
+                f"below 3 neighbour-list radii ({3 * r_list:g}); allowed: scene.n >= "
+                f"{math.ceil((3 * r_list) ** 3 * s.phi / SPHERE_VOLUME)}")
+        cap = scenes.lattice_capacity(side, side, side, True)
+        if s.n > cap:
+            raise ParameterError(
+                f"scene.phi = {s.phi:g} is above what the placer reaches for n = {s.n} "
+                f"(at most {cap} spheres in that box, i.e. phi <= "
+                f"{cap * SPHERE_VOLUME / side**3:.3f})")
+        return side
+
+    def _check_shear_rate(self, side: float) -> None:
+        """The imposed velocity at the box's edge, shear_rate L/2, may move a sphere at most
+        IMPOSED_STEP_SHARE of the drift guard's skin/2 in one step."""
+        dt, skin = self.time_step(), self.run.skin
+        top = IMPOSED_STEP_SHARE * 0.5 * skin / (0.5 * side * dt)
+        if self.scene.shear_rate > top:
+            raise ParameterError(
+                f"scene.shear_rate = {self.scene.shear_rate:g} moves the box's edge (at "
+                f"shear_rate L/2, L = {side:.3g} d) by {self.scene.shear_rate * side / 2 * dt:.3g}"
+                f" d a step, more than {IMPOSED_STEP_SHARE:g} x skin/2 = "
+                f"{IMPOSED_STEP_SHARE * 0.5 * skin:.3g} d; allowed: (0, {top:.4g}] V/d for this "
+                f"box, dt and run.skin (or raise run.skin, or lower dt)")
 
     # ------------------------------------------------------------------ dict / TOML
     def to_dict(self) -> dict:

@@ -21,6 +21,7 @@ import threading
 import numpy as np
 
 from . import io
+from .homogeneous import ShearBoxMeasurements
 from .observers import Measurements
 from .params import ParameterError, Params
 from .simulation import RunInterrupted, Simulation
@@ -97,10 +98,12 @@ class Job:
         r = p.run
         self.phase = "transient" if r.until_steady else "fixed"
         self.meas = None
-        if self.sim.scene.name == "shear":
+        observer = {"shear": Measurements, "simple_shear": ShearBoxMeasurements}.get(
+            self.sim.scene.name)
+        if observer is not None:
             start = 10**18 if r.until_steady else int(r.steps * r.sample_from)
-            self.meas = Measurements(self.sim, r.slices, r.series_every, r.profile_every,
-                                     start, r.trap_depth, r.blocks)
+            self.meas = observer(self.sim, r.slices, r.series_every, r.profile_every,
+                                 start, r.trap_depth, r.blocks)
         if resume:
             self._resume(os.path.join(resume, CHECKPOINT))
         if r.checkpoint_every:

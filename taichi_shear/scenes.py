@@ -5,6 +5,8 @@
 * ``binary_collision``: one flowing sphere against a flowing sphere, a fixed wall sphere or a flat
   wall, head on (or with an impact parameter), in an otherwise empty cell.
 * ``periodic_box``: N spheres in a fully periodic cube at a given volume fraction and temperature.
+* ``simple_shear_box``: the same cube with Lees-Edwards (sliding) boundaries in y at a shear rate,
+  started with the linear profile u = shear_rate (y - L/2) plus thermal noise.
 
 Flowing spheres are placed on a staggered lattice fitted to the free region (square layers along y,
 alternate layers shifted by half a spacing in x and z), a seeded random subset of its sites is kept
@@ -60,8 +62,15 @@ class Scene:
 
     @property
     def space(self) -> Box:
-        """The periodic cell (space.Box): every minimum image and wrap goes through it."""
-        return Box(tuple(float(b) for b in self.box), float(self.y_lo), bool(self.periodic_y))
+        """The periodic cell (space.Box) at t = 0: every minimum image and wrap goes through
+        it (a sliding box's later offsets: ``Box.at_step``)."""
+        return Box(tuple(float(b) for b in self.box), float(self.y_lo), bool(self.periodic_y),
+                   self.shear_rate)
+
+    @property
+    def shear_rate(self) -> float:
+        """Imposed shear rate of a sliding (Lees-Edwards) box (V/d); 0 for the other scenes."""
+        return float(self.info.get("shear_rate", 0.0))
 
     @property
     def gap(self) -> float:
@@ -101,7 +110,7 @@ class Scene:
                                        "accessible_volume", "mean_volume_fraction",
                                        "periodic_y", "flat_walls"}
         return cls(name, tuple(scene_meta["box"]), scene_meta["y_lo"], scene_meta["y_hi"],
-                   bool(scene_meta.get("periodic_y", name == "box")),
+                   bool(scene_meta.get("periodic_y", name in ("box", "simple_shear"))),
                    bool(scene_meta.get("flat_walls", name == "shear")),
                    np.asarray(state["x"]), np.asarray(state["v"]), int(state["n_flow"]),
                    np.asarray(state["wall_id"]), scene_meta["accessible_volume"],
@@ -345,3 +354,20 @@ def periodic_box(n: int, phi: float, temperature: float = 1.0, seed: int = 0) ->
     v -= v.mean(axis=0)
     return Scene("box", (side, side, side), 0.0, side, True, False, x, v, n, np.zeros(0, int),
                  side**3, info={"phi": phi, "temperature": temperature})
+
+
+def simple_shear_box(n: int, phi: float, shear_rate: float, init_fluct: float = 0.0,
+                     seed: int = 0) -> Scene:
+    """N spheres in a cube of side (n (pi/6) / phi)^(1/3) with Lees-Edwards boundaries in y
+    (space.py: the images above and below slide at +-shear_rate L along x), placed as in
+    :func:`periodic_box` and started on the imposed profile u = shear_rate (y - L/2) e_x plus
+    Gaussian noise of ``init_fluct`` (V) per component, the noise's mean removed."""
+    rng = np.random.default_rng(seed)
+    side = (n * SPHERE_VOLUME / phi) ** (1.0 / 3.0)
+    x = place_flowing(rng, n, side, side, side, 0.0, True)
+    v = rng.normal(0.0, init_fluct, (n, 3)) if init_fluct > 0 else np.zeros((n, 3))
+    v -= v.mean(axis=0)
+    v[:, 0] += shear_rate * (x[:, 1] - 0.5 * side)
+    return Scene("simple_shear", (side, side, side), 0.0, side, True, False, x, v, n,
+                 np.zeros(0, int), side**3,
+                 info={"phi": phi, "shear_rate": shear_rate, "init_fluct": init_fluct})

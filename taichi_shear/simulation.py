@@ -62,6 +62,8 @@ def build_scene(p: Params) -> scenes.Scene:
     if s.kind == "binary":
         return scenes.binary_collision(s.partner, s.speed, s.impact, copies=s.copies,
                                        phase_span=s.speed * p.time_step())
+    if s.kind == "simple_shear":
+        return scenes.simple_shear_box(s.n, s.phi, s.shear_rate, s.init_fluct, s.seed)
     return scenes.periodic_box(s.n, s.phi, s.temperature, s.seed)
 
 

@@ -22,7 +22,7 @@ SPHERE_MASS = DENSITY * SPHERE_VOLUME
 WALL_SPEED = 1.0
 """Speed of the moving wall, the unit of velocity (V)."""
 
-SCENE_KINDS = ("shear", "binary", "box")
+SCENE_KINDS = ("shear", "binary", "box", "simple_shear")
 WALL_KINDS = ("hex", "disordered")
 INITS = ("rest", "linear")
 PARTNERS = ("sphere", "wall_sphere", "flat_wall")

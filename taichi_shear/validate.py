@@ -7,6 +7,7 @@ import numpy as np
 from .contact import SPHERE_MASS, elastic_energy_np
 from .params import Params
 from .simulation import Simulation
+from .measure import cell_variance_ratio  # noqa: F401  (re-exported)
 from .space import displacement_np
 
 
@@ -74,15 +75,6 @@ def collisions(partner: str, e: float, e_wall: float | None = None, speed: float
 SAMPLES_PER_TAU = 40
 LATE = 4.0
 """The clustering measure of :func:`cooling_run` is taken at LATE tau (T about T0 / 25)."""
-
-
-def cell_variance_ratio(x: np.ndarray, side: float, per_cell: float = 10.0) -> float:
-    """Variance over mean of the sphere counts in cubic cells holding ``per_cell`` spheres on
-    average: about S(0) (< 1) for a homogeneous fluid, well above 1 for clusters."""
-    k = max(1, int(round((len(x) / per_cell) ** (1.0 / 3.0))))
-    idx = np.floor(np.mod(x, side) / side * k).astype(int).clip(0, k - 1)
-    counts = np.bincount((idx[:, 0] * k + idx[:, 1]) * k + idx[:, 2], minlength=k**3)
-    return float(counts.var() / counts.mean())
 
 
 def cooling_run(e: float, nu: float, n: int, seed: int, late: bool) -> dict:
