@@ -86,6 +86,62 @@ def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
     return p.validate()
 
 
+def simple_shear_params(cell, args, n: int = PAPER_N, rate: float | None = None):
+    """The Lees-Edwards box beside the cell: n spheres at the cell's mean volume fraction and
+    e, sheared at the rate whose EKT temperature is the cell's measured mean temperature (the
+    same collision rate per step), or at ``rate``; started at that temperature."""
+    from ekt.simple_shear import simple_shear
+
+    from .params import Params
+
+    nu = cell.scene.mean_volume_fraction
+    e = cell.params.contact.e
+    t_u2 = float(simple_shear(nu, e)["T_over_du2"])
+    if rate is None:
+        rate = (cell.mean_temperature() / t_u2) ** 0.5
+    p = Params.from_dict({
+        "scene": {"kind": "simple_shear", "n": n, "phi": nu, "shear_rate": rate,
+                  "init_fluct": rate * t_u2**0.5, "seed": 12345},
+        "contact": {"kn": cell.params.contact.kn, "e": e},
+        "run": {"arch": args.arch, "threads": args.threads, "mode": args.mode,
+                "precision": args.precision, "skin": args.skin, "progress": False,
+                "steps_per_launch": 1000},
+    })
+    return p.validate()
+
+
+def simple_shear_comparison(cell, args) -> list[tuple[str, float, float, float, float]]:
+    """Steps/s of the cell and of Lees-Edwards boxes of the same N, interleaved repeat by
+    repeat: (label, shear rate, median steps/s, steps per list build, mean T) for the cell,
+    the box at the cell's temperature and the box at the map's velocity scale (T = 1 V^2)."""
+    from ekt.simple_shear import simple_shear
+
+    from .simulation import Simulation
+
+    t_u2 = float(simple_shear(cell.scene.mean_volume_fraction, cell.params.contact.e)[
+        "T_over_du2"])
+    boxes = {"box, T of the cell": Simulation(simple_shear_params(cell, args)),
+             "box, T = 1 V^2 (the map's)": Simulation(simple_shear_params(
+                 cell, args, rate=t_u2**-0.5))}
+    sims = {"cell": cell, **boxes}
+    for sim in boxes.values():
+        sim.run(args.equil)
+    rates = {k: [] for k in sims}
+    builds0 = {k: (s.engine.list_builds(), s.step) for k, s in sims.items()}
+    for _ in range(args.repeats):
+        for k, sim in sims.items():
+            t0 = time.perf_counter()
+            sim.run(args.steps)
+            rates[k].append(args.steps / (time.perf_counter() - t0))
+    out = []
+    for k, sim in sims.items():
+        b0, s0 = builds0[k]
+        per_build = (sim.step - s0) / max(1, sim.engine.list_builds() - b0)
+        out.append((k, sim.scene.shear_rate, statistics.median(rates[k]), per_build,
+                    sim.mean_temperature()))
+    return out
+
+
 def jit_probe(args) -> int:
     """Child process: build the simulation, print the JIT time."""
     from .simulation import Simulation
@@ -233,6 +289,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="skip the frame time and live-rendering cost")
     ap.add_argument("--no-measure", action="store_true",
                     help="skip the cost of the measurements at their default intervals")
+    ap.add_argument("--simple-shear", action="store_true",
+                    help="also time Lees-Edwards boxes of the same N against the cell")
     ap.add_argument("--accuracy", action="store_true",
                     help="speed against error over dt, precision and skin (taichi_shear.accuracy)")
     ap.add_argument("--plot", default="docs/speed_vs_error.png",
@@ -312,6 +370,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"{', '.join(f'{r:,.0f}' for r in lmp[k])} |")
     if best:
         print(f"\nratio taichi / best LAMMPS = {med / best:.2f} (target >= 2)")
+    if args.simple_shear:
+        rows = simple_shear_comparison(sim, args)
+        print("\n| scene | shear rate (V/d) | steps/s (median) | steps per list build | T (V^2) |")
+        print("|---|---|---|---|---|")
+        for label, rate, med_s, per_build, temp in rows:
+            print(f"| {label} | {rate:.4g} | {med_s:,.0f} | {per_build:,.0f} | {temp:.3g} |")
+        print(f"ratio simple-shear box (T of the cell) / cell = {rows[1][2] / rows[0][2]:.2f} "
+              f"(target >= 0.85)")
     if not args.no_jit:
         jit = measure_jit(args)
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "

@@ -151,15 +151,19 @@ class ShearBoxMeasurements:
 
     def steady_step(self, window_steps: int, tol: float = 0.1, drift: float | None = None,
                     after_step: int = -1, fraction: float = 0.0) -> int | None:
-        """First step at which both T and p meet the steady criterion (M.steady_index) over a
-        window of ``window_steps`` steps, or None; arguments as in Measurements.steady_step."""
+        """First step at which T meets the steady criterion (M.steady_index: every sample within
+        ``tol`` of the window's mean, the halves' means within ``drift``) and p meets its drift
+        part over the same window of ``window_steps`` steps, or None; arguments as in
+        Measurements.steady_step.  The pressure is not held to the band: a snapshot's contact
+        stress is that of the few contacts of the moment, far noisier than T."""
         s = self.series_arrays()
         w = max(2, window_steps // self.series_every)
         if len(s["T"]) < w:
             return None
         k = int(np.searchsorted(s["step"], after_step, side="right"))
         while True:  # both must hold over the window ending at the same sample; k only grows
-            ks = [M.steady_index(s[key], w, tol, drift, k, fraction) for key in ("T", "p")]
+            ks = [M.steady_index(s["T"], w, tol, drift, k, fraction),
+                  M.steady_index(s["p"], w, math.inf, drift, k, fraction)]
             if None in ks:
                 return None
             if ks[0] == ks[1]:

@@ -25,7 +25,6 @@ from . import contact as C
 from . import units as U
 from .units import SPHERE_VOLUME
 
-
 PHI_MAX = 0.68
 """Largest volume fraction the schema admits for the box scenes (d^3/d^3); the placer's own
 capacity for the given n (scenes.lattice_capacity) is checked as well."""

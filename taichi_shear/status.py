@@ -70,6 +70,7 @@ def _params(sim) -> dict:
     sc, p = sim.scene, sim.params
     return {"kind": sc.name, "e": p.contact.e, "e_wall": sim.contact["e_wall"],
             "psi": sc.info.get("psi"), "H": sc.info.get("H"), "n": sc.n_flow,
+            "nu": sc.info.get("phi"),
             "out": sim.out}
 
 

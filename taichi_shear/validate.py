@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from .contact import SPHERE_MASS, elastic_energy_np
+from .measure import cell_variance_ratio  # noqa: F401  (re-exported)
 from .params import Params
 from .simulation import Simulation
-from .measure import cell_variance_ratio  # noqa: F401  (re-exported)
 from .space import displacement_np
 
 

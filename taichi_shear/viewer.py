@@ -89,7 +89,8 @@ def run_report(folder: str, ekt_cache: dict | None = None) -> dict:
                    steps_per_s=summary.get("timings", {}).get("steps_per_s"))
         rep["params"] = {"kind": sc.get("name"), "e": p.get("contact", {}).get("e"),
                          "e_wall": summary.get("contact", {}).get("e_wall"),
-                         "psi": sc.get("psi"), "H": sc.get("H"), "n": sc.get("n_flow")}
+                         "psi": sc.get("psi"), "H": sc.get("H"), "n": sc.get("n_flow"),
+                         "nu": sc.get("phi")}
         series = run.series()
         if series:
             rep["series"] = decimated_series(series)
@@ -107,6 +108,10 @@ def _ekt_overlay(rep: dict, cache: dict) -> dict | None:
     """The EKT profiles (corrected walls, Eq. 26) for the run's e, psi, H and measured mean
     volume fraction; cached per case to 3 decimals of the volume fraction."""
     prof, par = rep.get("profile"), rep.get("params") or {}
+    if par.get("kind") == "simple_shear" and par.get("e") and par.get("nu"):
+        from ekt.simple_shear import simple_shear  # homogeneous: EKT's ratios, no profile
+
+        return {"s_over_p": float(simple_shear(par["nu"], par["e"])["s_over_p"])}
     if not prof or not prof.get("nu") or None in (par.get("e"), par.get("psi"), par.get("H")):
         return None
     nu = [v for v in prof["nu"] if v is not None]

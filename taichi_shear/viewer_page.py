@@ -37,7 +37,7 @@ PAGE = r"""<!doctype html>
   <div class="card"><h2>mean granular temperature T (V&sup2;), log-log</h2><canvas id="c_T" width="420" height="260"></canvas></div>
   <div class="card"><h2>wall pressure p and shear stress s (&rho;<sub>p</sub>V&sup2;)</h2><canvas id="c_ps" width="420" height="260"></canvas></div>
   <div class="card"><h2>stress ratio s/p at each wall</h2><canvas id="c_ratio" width="420" height="260"></canvas></div>
-  <div class="card"><h2>trapped spheres at each wall</h2><canvas id="c_trap" width="420" height="260"></canvas></div>
+  <div class="card"><h2 id="h_trap">trapped spheres at each wall</h2><canvas id="c_trap" width="420" height="260"></canvas></div>
   <div class="card"><h2>volume fraction &nu;(y); EKT dashed</h2><canvas id="c_nu" width="420" height="260"></canvas></div>
   <div class="card"><h2>velocity u(y) (V); EKT dashed</h2><canvas id="c_u" width="420" height="260"></canvas></div>
   <div class="card"><h2>temperature T(y) (V&sup2;); EKT dashed</h2><canvas id="c_Ty" width="420" height="260"></canvas></div>
@@ -135,13 +135,21 @@ function showRun(r) {
   const s = r.series;
   if (s && s.time) {
     plot("c_T", [{x: s.time, y: s.T, label: "T"}], {xlog: true, ylog: true, xlabel: "t (d/V)", ylabel: "T"});
-    plot("c_ps", [{x: s.time, y: s.p_bottom, label: "p bottom"}, {x: s.time, y: s.p_top, label: "p top"},
-                  {x: s.time, y: s.s_bottom, label: "s bottom"}, {x: s.time, y: s.s_top, label: "s top"}],
-         {xlabel: "t (d/V)", ylabel: "stress"});
-    plot("c_ratio", [{x: s.time, y: ratio(s.s_bottom, s.p_bottom), label: "bottom"},
-                     {x: s.time, y: ratio(s.s_top, s.p_top), label: "top"}], {xlabel: "t (d/V)", ylabel: "s/p"});
-    plot("c_trap", [{x: s.time, y: s.trapped_bottom, label: "bottom"}, {x: s.time, y: s.trapped_top, label: "top"}],
-         {xlabel: "t (d/V)", ylabel: "spheres"});
+    if (s.p_bottom) {  // the shear cell: the walls' stresses and trapped spheres
+      plot("c_ps", [{x: s.time, y: s.p_bottom, label: "p bottom"}, {x: s.time, y: s.p_top, label: "p top"},
+                    {x: s.time, y: s.s_bottom, label: "s bottom"}, {x: s.time, y: s.s_top, label: "s top"}],
+           {xlabel: "t (d/V)", ylabel: "stress"});
+      plot("c_ratio", [{x: s.time, y: ratio(s.s_bottom, s.p_bottom), label: "bottom"},
+                       {x: s.time, y: ratio(s.s_top, s.p_top), label: "top"}], {xlabel: "t (d/V)", ylabel: "s/p"});
+      plot("c_trap", [{x: s.time, y: s.trapped_bottom, label: "bottom"}, {x: s.time, y: s.trapped_top, label: "top"}],
+           {xlabel: "t (d/V)", ylabel: "spheres"});
+    } else if (s.p) {  // simple shear: the whole box's stress tensor and its contacts
+      plot("c_ps", [{x: s.time, y: s.p, label: "p"}, {x: s.time, y: s.s, label: "s"}],
+           {xlabel: "t (d/V)", ylabel: "stress"});
+      plot("c_ratio", [{x: s.time, y: ratio(s.s, s.p), label: "box"}], {xlabel: "t (d/V)", ylabel: "s/p"});
+      document.getElementById("h_trap").textContent = "contacts in the box";
+      plot("c_trap", [{x: s.time, y: s.contacts, label: "contacts"}], {xlabel: "t (d/V)", ylabel: "contacts"});
+    }
   }
   const pr = r.profile, e = r.ekt && r.ekt.y ? r.ekt : null;
   for (const [id, k, lab] of [["c_nu", "nu", "nu"], ["c_u", "u", "u"], ["c_Ty", "T", "T"], ["c_du", "du", "u'"]]) {

@@ -184,3 +184,24 @@ def test_haff_cooling_quick(tmp_path):
     rows = np.genfromtxt(tmp_path / "cooling.csv", delimiter=",", names=True)
     assert len(rows) == 2 and np.all(np.abs(rows["ratio"] - 1) < 0.1)
     assert (tmp_path / "haff.png").stat().st_size > 1000
+
+
+def test_simple_shear_figures_quick(tmp_path):
+    """The quick map (4 cases of 300 spheres through the sweep tool) and Figs. 5-10 from it:
+    every figure is written, the table has a row per case, and the DEM's s/p lies within 25 %
+    of EKT's (a short, small run: the full map's agreement is in docs/simple_shear.md)."""
+    import csv
+
+    r = subprocess.run([sys.executable, os.path.join(EXAMPLES, "simple_shear", "figures.py"),
+                        "--quick", "--results", str(tmp_path / "map")],
+                       capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-3000:]
+    figs = tmp_path / "map" / "figures"
+    for k in range(5, 11):
+        assert (figs / f"fig{k:02d}.png").stat().st_size > 10_000
+    with open(figs / "table.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    for row in rows:
+        ratio = float(row["s_over_p"]) / float(row["s_over_p_ekt"])
+        assert 0.75 < ratio < 1.25, row

@@ -156,14 +156,14 @@ backend.init = lambda arch, precision, threads: _init(arch, precision, 2)
 out = {}
 for name, mode, threads in (("serial", "serial", 1), ("parallel", "parallel", 1),
                             ("team", "serial", 2)):
-    p = Params.from_dict({"scene": %s, "contact": {"e": 0.7},
+    p = Params.from_dict({"scene": SHEAR_SCENE, "contact": {"e": 0.7},
                           "run": {"mode": mode, "threads": threads, "progress": False,
                                   "steps_per_launch": 700}}).validate()
     sim = Simulation(p)
     sim.run(6000)
     out[name] = sim.engine.positions().tolist(), sim.engine.velocities().tolist(), sim.team
 print(json.dumps(out))
-""" % repr(SHEAR)
+""".replace("SHEAR_SCENE", repr(SHEAR))
 
 
 def test_serial_parallel_and_team_agree():
@@ -246,3 +246,47 @@ def test_shift_is_folded_and_matches_the_kernel_formula():
         s = sliding_shift(speed_dt, lx, step)
         assert -lx / 2 <= s <= lx / 2
         assert (speed_dt * step - s) / lx == pytest.approx(round((speed_dt * step - s) / lx))
+
+
+def test_dilute_quasi_elastic_limit_matches_kinetic_theory(tmp_path):
+    """nu = 0.05, e = 0.98: T/u'^2, p/u'^2 and s/p against the kinetic theory of Table I at
+    L = 1 (ekt.simple_shear; at this density every g0 is within 0.2 % of Carnahan-Starling).
+    The theory is the Navier-Stokes order of the Chapman-Enskog expansion; its neglected
+    Burnett terms are of order a*^2, a* = u' / (collision frequency) ~ 0.12 here, i.e. a few
+    per cent: 5 % on the two well-resolved ratios (block errors 0.3 % and 1.5 %), and on s/p
+    (block error ~10 %: the stress is almost all kinetic and noisy) 5 % plus 3 block errors.
+    The shear rate puts EKT's temperature at 1 V^2 and the run starts there; T's relaxation
+    time 1/((1 - e^2) f) is ~35 d/V, and the 54 d/V averaged (after 18) showed no drift when
+    this test was written (the run's eighths within 1.5 % of each other)."""
+    from ekt.simple_shear import simple_shear
+
+    th = simple_shear(0.05, 0.98)
+    rate = 1.0 / float(th["T_over_du2"]) ** 0.5
+    p = make_params({"kind": "simple_shear", "n": 500, "phi": 0.05, "shear_rate": rate,
+                     "init_fluct": 1.0, "seed": 1}, {"e": 0.98},
+                    {"steps": 600000, "series_every": 1000, "profile_every": 10000,
+                     "sample_from": 0.25, "out": str(tmp_path / "r")}).validate()
+    m = run_job(p)["measurements"]
+    assert m["T_over_du2"] == pytest.approx(float(th["T_over_du2"]), rel=0.05)
+    assert m["p_over_du2"] == pytest.approx(float(th["p_over_du2"]), rel=0.05)
+    assert abs(m["s_over_p"] - float(th["s_over_p"])) < (0.05 * float(th["s_over_p"])
+                                                         + 3 * m["s_over_p_err"])
+    assert m["s_over_p_err"] < 0.2 * m["s_over_p"]
+
+
+def test_until_steady_waits_for_both_temperature_and_pressure(tmp_path):
+    """With run.until_steady a simple-shear run is called steady only when both T and p meet
+    the criterion over the window (a start at 25x the steady temperature must cool first),
+    then averages run.average_steps more."""
+    p = make_params({"kind": "simple_shear", "n": 300, "phi": 0.3, "shear_rate": 1.6,
+                     "init_fluct": 5.0, "seed": 4}, {"e": 0.7},
+                    {"steps": 200000, "until_steady": True, "steady_window": 3.0,
+                     "average_steps": 20000, "series_every": 250, "profile_every": 1000,
+                     "out": str(tmp_path / "r")}).validate()
+    summary = run_job(p)
+    m = summary["measurements"]
+    z = np.load(tmp_path / "r" / "timeseries.npz")
+    assert m["steady_step"] is not None and m["steady_step"] > 0
+    k = int(np.searchsorted(z["step"], m["steady_step"]))
+    assert z["T"][0] > 5 * z["T"][k]  # it had cooled from the hot start before
+    assert summary["step"] == m["average_from_step"] + 20000

@@ -178,3 +178,33 @@ def test_the_page_draws_its_plots_and_frame_in_chromium(tmp_path, finished, serv
 
     img = iio.imread(shot)
     assert img.shape[0] == 1100 and img[..., :3].std() > 20  # not a blank page
+
+
+def page_status(base, tmp_path):
+    """The page's status element's attributes after headless Chromium ran its script."""
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000"]
+    dom = subprocess.run([CHROMIUM, *flags, "--dump-dom", base + "/"], capture_output=True,
+                         text=True, timeout=120).stdout
+    start = dom.index('<div id="status"')
+    tag = dom[start:dom.index(">", start)]
+    return {k: v.strip('"') for k, v in (part.split("=", 1) for part in tag.split()[2:])}
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed "
+                    "(Debian: apt-get install chromium)")
+def test_the_page_shows_a_simple_shear_run(tmp_path, serve):
+    """A Lees-Edwards run has no walls: the page plots the box's p, s, s/p and contacts and
+    EKT's simple-shear s/p, with no JavaScript error."""
+    out = tmp_path / "box"
+    r = run_cli("run", "--kind", "simple_shear", "--n", "300", "--phi", "0.3", "--shear_rate",
+                "1.5", "--init_fluct", "1", "--steps", "6000", "--series_every", "500",
+                "--profile_every", "1000", "--progress", "false", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    rep = get(serve(out) + "/api/run")
+    assert rep["params"]["kind"] == "simple_shear" and rep["ekt"]["s_over_p"] > 0
+    assert rep["series"]["p"] and rep["series"]["contacts"]
+    attrs = page_status(serve(out), tmp_path)
+    assert attrs["data-errors"] == "0", attrs
+    assert int(attrs["data-drawn"]) == 7, attrs  # all but u' (a box has no gradient profile)

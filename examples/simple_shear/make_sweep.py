@@ -2,6 +2,7 @@
 a Lees-Edwards box, nu in {0.1, ..., 0.62} x e in {0.5, ..., 0.98}, one case per point.
 
     python examples/simple_shear/make_sweep.py            # rewrites sweep.toml
+    python examples/simple_shear/make_sweep.py --quick    # rewrites sweep_quick.toml
     taichi-shear sweep examples/simple_shear/sweep.toml --jobs 2
 
 Choices per case (the reasons are in docs/simple_shear.md):
@@ -34,6 +35,9 @@ RELAXATIONS = 8.0
 MIN_TIME = 40.0  # d/V
 SAMPLE_FROM = 0.25
 STEPS_PER_CONTACT = 30.0
+QUICK = {"nus": (0.2, 0.5), "es": (0.7, 0.9), "n": 300, "steps": 40_000,
+         "results": "results/simple_shear_quick", "file": "sweep_quick.toml"}
+"""The quick map (figures.py --quick, the tests): 4 cases of 300 spheres, 40,000 steps each."""
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
@@ -49,16 +53,19 @@ def case(nu: float, e: float) -> dict:
     return {"name": f"nu{nu:.2f}_e{e:.2f}", "rate": rate, "steps": steps}
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
+    nus, es, n = (QUICK["nus"], QUICK["es"], QUICK["n"]) if quick else (NUS, ES, N)
+    name = QUICK["file"] if quick else "sweep.toml"
+    results = QUICK["results"] if quick else "results/simple_shear"
     lines = [
         "# The simple-shear map (the paper's Figs. 5-10) on a Lees-Edwards box; written by",
         "# examples/simple_shear/make_sweep.py (edit that, not this).  Run with",
-        "#   taichi-shear sweep examples/simple_shear/sweep.toml --jobs 2",
-        'results = "results/simple_shear"',
+        f"#   taichi-shear sweep examples/simple_shear/{name} --jobs 2",
+        f'results = "{results}"',
         "",
         "[base.scene]",
         'kind = "simple_shear"',
-        f"n = {N}",
+        f"n = {n}",
         f"init_fluct = {VELOCITY_SCALE}",
         "seed = 1",
         "",
@@ -68,21 +75,24 @@ def main() -> None:
         "[base.run]",
         f"steps_per_contact = {STEPS_PER_CONTACT}",
         f"sample_from = {SAMPLE_FROM}",
-        "series_every = 1000",
-        "profile_every = 5000",
+        f"series_every = {500 if quick else 1000}",
+        f"profile_every = {2000 if quick else 5000}",
         "checkpoint_every = 200000",
         "progress = false",
         "",
     ]
-    for e in ES:
-        for nu in NUS:
+    for e in es:
+        for nu in nus:
             c = case(nu, e)
+            steps = QUICK["steps"] if quick else c["steps"]
             lines += ["[[case]]", f'name = "{c["name"]}"',
                       f"scene = {{ phi = {nu}, shear_rate = {c['rate']:.6g} }}",
-                      f"contact = {{ e = {e} }}", f"run = {{ steps = {c['steps']} }}", ""]
-    with open(os.path.join(HERE, "sweep.toml"), "w") as fh:
+                      f"contact = {{ e = {e} }}", f"run = {{ steps = {steps} }}", ""]
+    with open(os.path.join(HERE, name), "w") as fh:
         fh.write("\n".join(lines))
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(quick="--quick" in sys.argv[1:])
