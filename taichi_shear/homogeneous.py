@@ -198,7 +198,7 @@ class ShearBoxMeasurements:
         avg = s["step"] >= self.average_from if len(s["step"]) else np.zeros(0, bool)
         if avg.sum() >= self.blocks:
             out.update(self._averages({k: s[k][avg] for k in SERIES if k not in ("step", "time")}))
-        if len(self.g_counts) >= self.blocks:
+        if len(self.g_counts) >= 2:
             out.update(self._contact_g0())
         return out
 
@@ -232,13 +232,16 @@ class ShearBoxMeasurements:
         return out
 
     def _contact_g0(self) -> dict:
+        """g(r -> 1+) from the mean histogram; its error from ``blocks`` blocks of the profile
+        samples (from as many as there are samples, if fewer)."""
         counts = np.array(self.g_counts, float)
-        usable = (len(counts) // self.blocks) * self.blocks
-        blocks = counts[len(counts) - usable:].reshape(self.blocks, -1, counts.shape[1]).mean(1)
+        nb = min(self.blocks, len(counts))
+        usable = (len(counts) // nb) * nb
+        blocks = counts[len(counts) - usable:].reshape(nb, -1, counts.shape[1]).mean(1)
         g = [M.contact_value(G_EDGES, b, self.n_flow, self.volume, G_FIT_BINS) for b in blocks]
         return {"g0_contact": M.contact_value(G_EDGES, counts.mean(0), self.n_flow,
                                               self.volume, G_FIT_BINS),
-                "g0_contact_err": float(np.std(g, ddof=1) / math.sqrt(self.blocks))}
+                "g0_contact_err": float(np.std(g, ddof=1) / math.sqrt(nb))}
 
     def _homogeneity(self) -> dict:
         """Shear banding, a bent velocity profile and clustering, each against its bound."""

@@ -15,7 +15,8 @@ taichi_shear.homogeneous.  Writes into ``--out`` (default: <results>/figures):
 * fig07.png, fig08.png, fig09.png  T/u'^2, p/u'^2 and s/p, lines Eqs. (22), (23), (25); panel
   (b) at e = 0.7 adds EKT with L = 1 (classic kinetic theory);
 * fig10.png  p/T and s/(T^1/2 u') at e = 0.7 against f1 and f2 of Table I;
-* table.csv, table.md  DEM against EKT at every point, with the homogeneity verdict.
+* table.csv, table.md  DEM against EKT at every point, with the homogeneity verdict;
+* softness.png (with ``--soft DIR``)  the same points run hot, over the map's values.
 """
 
 from __future__ import annotations
@@ -215,8 +216,8 @@ def write_table(rows: list[dict], out: str) -> None:
         w.writeheader()
         w.writerows(rows)
     lines = ["| nu | e | T/u'^2 DEM | EKT | p/u'^2 DEM | EKT | s/p DEM | EKT | L DEM | EKT | "
-             "g0 (p) | g0 (r->1+) | g0 (coll.) | Eq. 18 | s u'/Gamma | homogeneous |",
-             "|" + "---|" * 16]
+             "g0 (p) | g0 (r->1+) | g0 (coll.) | Eq. 18 | s u'/Gamma | t_c f | homogeneous |",
+             "|" + "---|" * 17]
 
     def pm(v, e):
         return f"{v:.3g} ± {e:.2g}"
@@ -230,9 +231,33 @@ def write_table(rows: list[dict], out: str) -> None:
             f"{pm(r['g0_pressure'], r['g0_pressure_err'])} | {r['g0_contact']:.3g} | "
             f"{r['g0_collisions']:.3g} | {r['g0_eq18']:.3g} | "
             f"{pm(r['energy_balance'], r['energy_balance_err'])} | "
+            f"{r['tc_collision_frequency']:.2g} | "
             f"{'yes' if r['homogeneous'] else 'no: ' + r['inhomogeneity']} |")
     with open(os.path.join(out, "table.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
+
+
+def softness(rows, soft_rows, out):
+    """The same (nu, e) points run hot (a velocity scale of 1 V everywhere, so t_c f reaches 3)
+    against the map: each ratio's hot value over the map's, against the hot run's t_c f."""
+    import matplotlib.pyplot as plt
+
+    ref = {(r["nu"], r["e"]): r for r in rows}
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for ax, (key, label) in zip(axes, COLUMNS):
+        for e in sorted({r["e"] for r in soft_rows}):
+            pts = [(r["t_c_times_collision_frequency"], r[key] / ref[(r["nu"], r["e"])][key])
+                   for r in soft_rows if r["e"] == e and (r["nu"], r["e"]) in ref]
+            if pts:
+                x, y = zip(*sorted(pts))
+                ax.plot(x, y, MARKERS.get(e, "o") + "-", ms=4, label=f"e = {e:g}")
+        ax.axhline(1.0, c="0.5", lw=0.8)
+        ax.set(xscale="log", xlabel="$t_c f$ of the hot run", ylabel=f"{label}: hot / map",
+               title=label)
+        ax.legend(fontsize=7)
+    fig.suptitle("Softness: the same points with spheres 1 V fast (t_c f up to 3) over the map "
+                 "(t_c f <= 0.1)", fontsize=9)
+    _save(fig, out, "softness")
 
 
 def run_quick(results: str) -> None:
@@ -252,6 +277,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="run and plot the 4-case quick map")
     ap.add_argument("--only", choices=FIGURES, action="append", help="only these figures")
     ap.add_argument("--out", default=None, help="default: <results>/figures")
+    ap.add_argument("--soft", default=None,
+                    help="a second results folder of the same points run hot (softness.png)")
     args = ap.parse_args(argv)
     results = args.results or os.path.join("results", "simple_shear" + ("_quick" if args.quick
                                                                          else ""))
@@ -270,6 +297,8 @@ def main(argv=None) -> int:
                                                   log=False)}
     for name in args.only or FIGURES:
         makers[name](rows, out)
+    if args.soft:
+        softness(rows, load(args.soft), out)
     tab = table(rows)
     write_table(tab, out)
     worst = max(abs(r["s_over_p"] / r["s_over_p_ekt"] - 1) for r in tab)
