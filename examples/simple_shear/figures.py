@@ -51,7 +51,9 @@ def load(results: str) -> list[dict]:
             continue
         rows.append({"case": os.path.basename(os.path.dirname(path)),
                      "nu": float(m["nu"]), "e": float(m["e"]), "rate": float(m["shear_rate"]),
-                     **m})
+                     "strain": float(m["shear_rate"]) * float(meta["time"]),
+                     "run_s": float(meta["timings"]["run_s"]),
+                     "steps_per_s": float(meta["timings"]["steps_per_s"]), **m})
     return rows
 
 
@@ -202,6 +204,7 @@ def table(rows) -> list[dict]:
                    energy_balance=r["energy_balance"],
                    energy_balance_err=r["energy_balance_err"],
                    tc_collision_frequency=r["t_c_times_collision_frequency"],
+                   strain=r["strain"], run_s=r["run_s"], steps_per_s=r["steps_per_s"],
                    homogeneous=bool(r.get("homogeneous", True)),
                    inhomogeneity=r.get("inhomogeneity", ""))
         out.append(row)
@@ -216,8 +219,9 @@ def write_table(rows: list[dict], out: str) -> None:
         w.writeheader()
         w.writerows(rows)
     lines = ["| nu | e | T/u'^2 DEM | EKT | p/u'^2 DEM | EKT | s/p DEM | EKT | L DEM | EKT | "
-             "g0 (p) | g0 (r->1+) | g0 (coll.) | Eq. 18 | s u'/Gamma | t_c f | homogeneous |",
-             "|" + "---|" * 17]
+             "g0 (p) | g0 (r->1+) | g0 (coll.) | Eq. 18 | s u'/Gamma | t_c f | strain | "
+             "run (s) | homogeneous |",
+             "|" + "---|" * 19]
 
     def pm(v, e):
         return f"{v:.3g} ± {e:.2g}"
@@ -231,7 +235,7 @@ def write_table(rows: list[dict], out: str) -> None:
             f"{pm(r['g0_pressure'], r['g0_pressure_err'])} | {r['g0_contact']:.3g} | "
             f"{r['g0_collisions']:.3g} | {r['g0_eq18']:.3g} | "
             f"{pm(r['energy_balance'], r['energy_balance_err'])} | "
-            f"{r['tc_collision_frequency']:.2g} | "
+            f"{r['tc_collision_frequency']:.2g} | {r['strain']:.3g} | {r['run_s']:.0f} | "
             f"{'yes' if r['homogeneous'] else 'no: ' + r['inhomogeneity']} |")
     with open(os.path.join(out, "table.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
