@@ -170,7 +170,14 @@ def test_ctrl_c_during_set_up_is_a_message(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", CODE, "run", *SMALL, "--steps", "1000",
                              "--out", str(tmp_path / "run")], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    time.sleep(1.0)  # importing Taichi / compiling: before the run's own signal handler
+    # wait until the job holds its folder (its lock file exists): the imports are done and
+    # the set-up (placement, compiling the kernels) runs, before the run's own signal handler;
+    # a fixed sleep could land in the interpreter's imports on a slow machine
+    lock = tmp_path / "run" / "run.lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert lock.exists(), "the run never took its folder"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err, err

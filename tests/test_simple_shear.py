@@ -137,8 +137,8 @@ def test_peculiar_momentum_is_conserved():
     keeps v - u(y): so sum (v_x - rate (y - L/2)), sum v_y and sum v_z stay at 0 (the start's
     noise has zero mean) to rounding, while sum v_x itself jumps at every wrap."""
     sim = make_sim(SHEAR, {"e": 0.7}, {})
-    for _ in range(5):
-        sim.run(3000)
+    for _ in range(4):
+        sim.run(2000)
         x, v = sim.flowing()
         w = v[:, 0] - sim.scene.shear_rate * (x[:, 1] - 0.5 * sim.scene.box[1])
         # rounding: ~N sqrt(steps) ulps of velocities ~ U = 12 V

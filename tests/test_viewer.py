@@ -160,33 +160,30 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
                     "(Debian: apt-get install chromium)")
 def test_the_page_draws_its_plots_and_frame_in_chromium(tmp_path, finished, serve):
     base = serve(finished)
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000"]
-    dom = subprocess.run([CHROMIUM, *flags, "--dump-dom", base + "/"], capture_output=True,
-                         text=True, timeout=120).stdout
-    start = dom.index('<div id="status"')
-    tag = dom[start:dom.index(">", start)]
-    attrs = dict(part.split("=", 1) for part in tag.split()[2:])
-    assert attrs['data-errors'].strip('"') == "0", tag  # no JavaScript error
-    assert attrs['data-frame'].strip('"') == "1", tag  # the frame image loaded
-    assert int(attrs['data-drawn'].strip('"')) == 8, tag  # all eight canvases drawn on
+    attrs = page_status(base, tmp_path)
+    assert attrs["data-errors"] == "0", attrs  # no JavaScript error
+    assert attrs["data-frame"] == "1", attrs  # the frame image loaded
+    assert int(attrs["data-drawn"]) == 8, attrs  # all eight canvases drawn on
     shot = tmp_path / "shot.png"
-    subprocess.run([CHROMIUM, *flags, "--window-size=1400,1100", f"--screenshot={shot}",
-                    base + "/"], capture_output=True, timeout=120)
+    subprocess.run([CHROMIUM, *chromium_flags(tmp_path), "--window-size=1400,1100",
+                    f"--screenshot={shot}", base + "/"], capture_output=True, timeout=120)
     import imageio.v3 as iio
 
     img = iio.imread(shot)
     assert img.shape[0] == 1100 and img[..., :3].std() > 20  # not a blank page
 
 
+def chromium_flags(tmp_path) -> list[str]:
+    """Headless Chromium with its own profile and 8 s of virtual time for the page's script."""
+    return ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000"]
+
+
 def page_status(base, tmp_path):
     """The page's status element's attributes after headless Chromium ran its script."""
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000"]
-    dom = subprocess.run([CHROMIUM, *flags, "--dump-dom", base + "/"], capture_output=True,
-                         text=True, timeout=120).stdout
+    dom = subprocess.run([CHROMIUM, *chromium_flags(tmp_path), "--dump-dom", base + "/"],
+                         capture_output=True, text=True, timeout=120).stdout
     start = dom.index('<div id="status"')
     tag = dom[start:dom.index(">", start)]
     return {k: v.strip('"') for k, v in (part.split("=", 1) for part in tag.split()[2:])}
