@@ -86,22 +86,19 @@ def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
     return p.validate()
 
 
-def simple_shear_params(cell, args, n: int = PAPER_N, rate: float | None = None):
+def simple_shear_params(cell, args, temperature: float, n: int = PAPER_N):
     """The Lees-Edwards box beside the cell: n spheres at the cell's mean volume fraction and
-    e, sheared at the rate whose EKT temperature is the cell's measured mean temperature (the
-    same collision rate per step), or at ``rate``; started at that temperature."""
+    e, sheared at the rate whose EKT temperature (Eq. 22) is ``temperature`` (V^2), and
+    started at it."""
     from ekt.simple_shear import simple_shear
 
     from .params import Params
 
-    nu = cell.scene.mean_volume_fraction
-    e = cell.params.contact.e
-    t_u2 = float(simple_shear(nu, e)["T_over_du2"])
-    if rate is None:
-        rate = (cell.mean_temperature() / t_u2) ** 0.5
+    nu, e = cell.scene.mean_volume_fraction, cell.params.contact.e
+    rate = (temperature / float(simple_shear(nu, e)["T_over_du2"])) ** 0.5
     p = Params.from_dict({
         "scene": {"kind": "simple_shear", "n": n, "phi": nu, "shear_rate": rate,
-                  "init_fluct": rate * t_u2**0.5, "seed": 12345},
+                  "init_fluct": temperature**0.5, "seed": 12345},
         "contact": {"kn": cell.params.contact.kn, "e": e},
         "run": {"arch": args.arch, "threads": args.threads, "mode": args.mode,
                 "precision": args.precision, "skin": args.skin, "progress": False,
@@ -113,16 +110,13 @@ def simple_shear_params(cell, args, n: int = PAPER_N, rate: float | None = None)
 def simple_shear_comparison(cell, args) -> list[tuple[str, float, float, float, float]]:
     """Steps/s of the cell and of Lees-Edwards boxes of the same N, interleaved repeat by
     repeat: (label, shear rate, median steps/s, steps per list build, mean T) for the cell,
-    the box at the cell's temperature and the box at the map's velocity scale (T = 1 V^2)."""
-    from ekt.simple_shear import simple_shear
-
+    the box at the cell's temperature (the same collision rate per step) and the box at the
+    map's velocity scale (T = 1 V^2)."""
     from .simulation import Simulation
 
-    t_u2 = float(simple_shear(cell.scene.mean_volume_fraction, cell.params.contact.e)[
-        "T_over_du2"])
-    boxes = {"box, T of the cell": Simulation(simple_shear_params(cell, args)),
-             "box, T = 1 V^2 (the map's)": Simulation(simple_shear_params(
-                 cell, args, rate=t_u2**-0.5))}
+    boxes = {"box, T of the cell": Simulation(simple_shear_params(cell, args,
+                                                                  cell.mean_temperature())),
+             "box, T = 1 V^2 (the map's)": Simulation(simple_shear_params(cell, args, 1.0))}
     sims = {"cell": cell, **boxes}
     for sim in boxes.values():
         sim.run(args.equil)

@@ -74,6 +74,8 @@ class ShearBoxMeasurements:
         self.scene, self.dt = sc, (sim.dt if sim is not None else float(dt))
         self.space = sc.space
         self.side = sc.box[1]
+        edges = M.slice_edges(self.side, nslices)
+        self.y = 0.5 * (edges[1:] + edges[:-1])  # slice centres (d)
         self.volume = float(np.prod(sc.box))
         self.n_flow = sc.n_flow
         self.nu = self.n_flow * SPHERE_VOLUME / self.volume
@@ -187,8 +189,7 @@ class ShearBoxMeasurements:
         s = self.series_arrays()
         out: dict = {"series": s, "samples": len(self.profile_steps), "nu": self.nu,
                      "shear_rate": self.rate, "e": self.e}
-        edges = M.slice_edges(self.side, self.nslices)
-        prof = {"y": 0.5 * (edges[1:] + edges[:-1])}
+        prof = {"y": self.y}
         if self.profile_steps:
             for k in PROFILE_FIELDS:
                 mean, err = M.block_average(np.array(self.profiles[k]), self.blocks)
@@ -247,12 +248,10 @@ class ShearBoxMeasurements:
         """Shear banding, a bent velocity profile and clustering, each against its bound."""
         nu = np.array(self.profiles["nu"])
         u = np.array(self.profiles["u"])
-        y = 0.5 * (M.slice_edges(self.side, self.nslices)[1:]
-                   + M.slice_edges(self.side, self.nslices)[:-1])
         # an ideal gas's slice counts are Poisson: sd(nu_slice) = nu sqrt(slices / N)
         ideal = self.nu * math.sqrt(self.nslices / self.n_flow)
         band = float(np.mean(np.sqrt(np.mean((nu - nu.mean(axis=1, keepdims=True)) ** 2, 1))))
-        imposed = self.rate * (y - 0.5 * self.side)
+        imposed = self.rate * (self.y - 0.5 * self.side)
         bend = float(np.sqrt(np.mean((u.mean(axis=0) - imposed) ** 2)) / (self.rate * self.side))
         cluster = float(np.mean(self.clustering))
         notes = []

@@ -269,20 +269,22 @@ def cell_variance_ratio(x: np.ndarray, side: float, per_cell: float = 10.0) -> f
     return float(counts.var() / counts.mean())
 
 
-def y_images(x: np.ndarray, v: np.ndarray, space, reach: float):
+def y_images(x: np.ndarray, v: np.ndarray | None, space, reach: float):
     """Positions and velocities (n, 3) of the spheres of a y-periodic box plus the images
     (above and below) of those within ``reach`` of its y faces: an image above sits at
     (x + shift, y + Ly) and moves at v + U e_x (space.Box; U = 0 unless sliding).  Returns
-    (x, v, index of the sphere each row is)."""
+    (x, v, index of the sphere each row is); v is None when given as None."""
     lx, ly, _ = space.lengths
     lo, hi = x[:, 1] - space.y_lo < reach, x[:, 1] - space.y_lo > ly - reach
     up, down = x[lo].copy(), x[hi].copy()
     up[:, 0], up[:, 1] = (up[:, 0] + space.shift) % lx, up[:, 1] + ly
     down[:, 0], down[:, 1] = (down[:, 0] - space.shift) % lx, down[:, 1] - ly
+    idx = np.concatenate([np.arange(len(x)), np.nonzero(lo)[0], np.nonzero(hi)[0]])
+    if v is None:
+        return np.vstack([x, up, down]), None, idx
     vu, vd = v[lo].copy(), v[hi].copy()
     vu[:, 0] += space.image_speed
     vd[:, 0] -= space.image_speed
-    idx = np.concatenate([np.arange(len(x)), np.nonzero(lo)[0], np.nonzero(hi)[0]])
     return np.vstack([x, up, down]), np.vstack([v, vu, vd]), idx
 
 
@@ -295,7 +297,7 @@ def pair_distance_counts(x: np.ndarray, space, edges: np.ndarray) -> np.ndarray:
 
     lx, ly, lz = space.lengths
     reach = float(edges[-1])
-    xa, _, _ = y_images(x, np.zeros_like(x), space, reach)
+    xa, _, _ = y_images(x, None, space, reach)
     big = 4.0 * ly + 4.0 * reach  # y is not periodic for the tree: the images stand in for it
     size = [lx, big, lz]
 

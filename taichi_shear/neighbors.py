@@ -150,11 +150,12 @@ class NeighborList:
         return n
 
     @ti.func
-    def column_x(self, x, box, shift, cross):
+    def column_x(self, cx, x, box, shift, cross):
         """Cell column along x around which row i's partners lie in the cell row ``cross``
-        (+1: across the top, -1: across the bottom, 0: inside): a sliding box's images there
-        are offset by the shift, so the column is that of x - cross shift."""
-        c = self.cell_coords(x)[0]
+        (+1: across the top, -1: across the bottom, 0: inside): ``cx``, the column of x itself,
+        except across a sliding box's y faces, whose images are offset by the shift: there the
+        column of x - cross shift."""
+        c = cx
         if ti.static(self.sliding):
             if cross != 0:
                 xs = x[0] - cross * shift
@@ -184,7 +185,7 @@ class NeighborList:
                     elif cy >= self.dims[1]:
                         cross = 1
                     cy = self.wrap_cell(cy, 1)
-                cx = self.wrap_cell(self.column_x(xs[i], box, shift, cross) + ox, 0)
+                cx = self.wrap_cell(self.column_x(ci[0], xs[i], box, shift, cross) + ox, 0)
                 if cy >= 0 and cy < self.dims[1]:
                     base = self.cell_index(cx, cy, 0)
                     if ci[2] >= 1 and ci[2] <= nz - 2:

@@ -290,3 +290,32 @@ def test_until_steady_waits_for_both_temperature_and_pressure(tmp_path):
     k = int(np.searchsorted(z["step"], m["steady_step"]))
     assert z["T"][0] > 5 * z["T"][k]  # it had cooled from the hot start before
     assert summary["step"] == m["average_from_step"] + 20000
+
+
+def test_pair_distances_near_contact_match_a_brute_force_count():
+    """The k-d tree over the spheres and their sliding y images counts, shell by shell, the same
+    ordered pairs as the brute-force minimum image of space.Box."""
+    from taichi_shear import measure as M
+
+    rng = np.random.default_rng(9)
+    box = Box((LX, LY, LZ), 0.0, True, RATE, -2.7)
+    x = rng.uniform(0, 1, (400, 3)) * (LX, LY, LZ)
+    edges = np.linspace(0.6, 1.5, 7)
+    d = box.displacement(x[:, None, :], x[None, :, :])
+    r = np.sqrt(np.einsum("ijk,ijk->ij", d, d))[~np.eye(len(x), dtype=bool)]
+    want = np.histogram(r, bins=edges)[0]
+    assert want.sum() > 100
+    np.testing.assert_array_equal(M.pair_distance_counts(x, box, edges), want)
+
+
+def test_contact_value_recovers_an_exponential_pair_distribution():
+    """Shell counts made from g(r) = 7 exp(-20 (r - 1)) (ideal-gas counts times g) give back
+    g(1+) = 7 to rounding: the fit is exact for the form it assumes."""
+    from taichi_shear import measure as M
+    from taichi_shear.homogeneous import G_EDGES, G_FIT_BINS
+
+    n, volume = 1000, 2000.0
+    shell = 4.0 / 3.0 * np.pi * (G_EDGES[1:] ** 3 - G_EDGES[:-1] ** 3)
+    r = 0.5 * (G_EDGES[1:] + G_EDGES[:-1])
+    counts = n * (n / volume) * shell * 7.0 * np.exp(-20.0 * (r - 1.0))
+    assert M.contact_value(G_EDGES, counts, n, volume, G_FIT_BINS) == pytest.approx(7.0, rel=1e-9)
