@@ -80,6 +80,31 @@ def plot_temperature_history(path: str, time: np.ndarray, temperature: np.ndarra
     _save(fig, path)
 
 
+def plot_history(path: str, hist: dict, h: float) -> None:
+    """Kymographs of the profile history (volume fraction and u against y and time) and the
+    slips and core volume fraction against time: where the dense layers sit, and whether
+    they move, merge or stay."""
+    t, y = np.asarray(hist["time"]), np.asarray(hist["y"])
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    dt = np.diff(t).mean() if len(t) > 1 else 1.0
+    edges_t = np.concatenate([[t[0] - dt], t])
+    dy = y[1] - y[0] if len(y) > 1 else h
+    edges_y = np.concatenate([y - dy / 2, [y[-1] + dy / 2]])
+    for ax, key, label, cmap in ((axes[0], "nu", r"$\nu$", "viridis"),
+                                 (axes[1], "u", "u / V", "coolwarm")):
+        mesh = ax.pcolormesh(edges_t, edges_y, np.asarray(hist[key]).T, cmap=cmap,
+                             shading="flat")
+        fig.colorbar(mesh, ax=ax, label=label)
+        ax.set(xlabel="t / (d/V)", ylabel="y / d", ylim=(0, h), title=label + " (y, t)")
+    ax = axes[2]
+    ax.plot(t, hist["slip_bottom"], label="slip, bottom")
+    ax.plot(t, hist["slip_top"], label="slip, top")
+    ax.plot(t, hist["nu_core"], label=r"core $\nu$")
+    ax.set(xlabel="t / (d/V)", title="slip (V) and core volume fraction")
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
 def _save(fig, path: str) -> None:
     fig.tight_layout()
     save_figure(fig, path)

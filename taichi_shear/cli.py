@@ -72,6 +72,16 @@ def params_from_args(args: argparse.Namespace) -> Params:
     return p.validate()
 
 
+def _profile_bounds_text(r, m: dict) -> str:
+    """The profile bounds of the steady criterion and the last window's drifts, as words."""
+    d = m.get("profile_drifts")
+    if not d or (r.steady_slip_drift is None and r.steady_nu_drift is None):
+        return ""
+    slip = max(abs(d["slip_bottom"]), abs(d["slip_top"]))
+    return (f", slip drift <= {r.steady_slip_drift} V (last window: {slip:.3f}) and core "
+            f"volume fraction drift <= {r.steady_nu_drift} (last window: {abs(d['nu_core']):.3f})")
+
+
 def cmd_run(argv: list[str]) -> int:
     ap = _param_parser("taichi-shear run", "Run a DEM simulation and write its outputs.")
     args = ap.parse_args(argv)
@@ -110,7 +120,8 @@ def cmd_run(argv: list[str]) -> int:
     m = summary.get("measurements", {})
     if p.run.until_steady and m.get("steady_step") is None:
         print(f"taichi-shear: warning: not steady within run.steps = {p.run.steps} by the "
-              f"{p.run.steady_tol:.0%} criterion and {p.run.steady_drift:.0%} drift bound over "
+              f"{p.run.steady_tol:.0%} criterion and {p.run.steady_drift:.0%} drift bound"
+              f"{_profile_bounds_text(p.run, m)} over "
               f"{p.run.steady_window:g} d/V: the last {p.run.average_steps} steps were averaged "
               f"anyway (steady_step is null in summary.json; raise run.steps and --resume)",
               file=sys.stderr)

@@ -77,6 +77,27 @@ def write_profile(path_base: str, columns: dict[str, np.ndarray], header: dict) 
     write_table(path_base, columns, header)
 
 
+def write_history(path_base: str, hist: dict, header: dict) -> None:
+    """The profile history: ``path_base``.npz with its arrays as they are ((rows,) scalars,
+    (rows, slices) fields, ``y`` the slice centres) and ``path_base``.csv with one row per
+    window: the scalars, then each field slice by slice as ``<field>_<slice>`` columns."""
+    rows = len(hist["step"])
+    columns = {}
+    for k, val in hist.items():
+        val = np.asarray(val)
+        if k == "y":
+            continue
+        if val.ndim == 1:
+            columns[k] = val
+        else:
+            for j in range(val.shape[1]):
+                columns[f"{k}_{j}"] = val[:, j]
+    header = dict(header, slice_centres=np.asarray(hist["y"]).tolist(), rows=rows)
+    write_table(path_base, columns, header)
+    with atomic_open(path_base + ".npz", "wb") as fh:
+        np.savez(fh, header=json.dumps(header, default=_jsonable), **hist)
+
+
 def read_state(path: str, meta_only: bool = False) -> tuple[dict, dict]:
     """Inverse of :func:`write_state`: (state arrays, meta dict); with ``meta_only`` the arrays
     are not read ({}).  A missing, truncated or foreign file raises :class:`StateFileError`."""

@@ -208,7 +208,8 @@ def blocking_error(series: np.ndarray) -> tuple[float, list[float]]:
 
 
 def steady_index(series: np.ndarray, window: int, tol: float = 0.1,
-                 drift: float | None = None, first: int = 0, fraction: float = 0.0) -> int | None:
+                 drift: float | None = None, first: int = 0, fraction: float = 0.0,
+                 accept=None) -> int | None:
     """First sample index k (the end of a window) such that every value in the last ``window``
     samples lies within ``tol`` (relative) of their mean: the paper's criterion that fluctuations
     of the space-averaged temperature about its time average stay below 10 %.  With ``drift``,
@@ -217,8 +218,9 @@ def steady_index(series: np.ndarray, window: int, tol: float = 0.1,
     ``fraction`` > 0 the window ending at k is at least ``fraction * (k + 1)`` samples long (0.5:
     the last half of the series so far), so a power-law decay T ~ t^-a, whose relative change
     over [t/2, t] never shrinks, is never called steady however slow it is.  Windows ending
-    before sample ``first`` are not examined (a caller that already checked them).  None if
-    never."""
+    before sample ``first`` are not examined (a caller that already checked them).  ``accept``
+    (i0, i1) -> bool, if given, must also pass for the window of samples i0..i1 (e.g. the
+    profile's own drift).  None if never."""
     s = np.asarray(series, dtype=float)
     for k in range(max(window, first + 1), len(s) + 1):
         n = max(window, int(fraction * k))
@@ -228,6 +230,8 @@ def steady_index(series: np.ndarray, window: int, tol: float = 0.1,
             continue
         half = n // 2
         if drift is not None and abs(w[half:].mean() - w[:half].mean()) > drift * m:
+            continue
+        if accept is not None and not accept(k - n, k - 1):
             continue
         return k - 1
     return None

@@ -4,6 +4,10 @@
 (space-averaged temperature, the wall stresses averaged over the interval, the trapped-sphere
 counts); every ``profile_every`` steps from ``average_from`` on it also samples the slice fields.
 :meth:`Measurements.results` turns them into time averages with block-averaged error bars.
+With ``history_every`` > 0 the profile samples are also taken from the start of the run, and
+every ``history_every`` steps their mean over the window just ended becomes one row of the
+profile history (:meth:`history_arrays`: a kymograph of nu, u, T and the stresses; the slip and
+the core volume fraction of each window), which the steady criterion reads (:meth:`steady_step`).
 Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoints).
 """
 
@@ -19,6 +23,24 @@ SERIES = ("step", "time", "T", "p_bottom", "p_top", "s_bottom", "s_top", "trappe
           "trapped_top")
 PROFILE_FIELDS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy_contact",
                   "s_kinetic", "s_contact")
+HISTORY_SCALARS = ("step", "time", "samples", "slip_bottom", "slip_top", "nu_core")
+"""Per history row: the window's end (step, time), its profile samples, the slips of its mean u
+profile and its core volume fraction (:func:`core_volume_fraction`)."""
+
+CORE_SHARE = 0.25
+"""Share of the slices, the densest, whose mean volume fraction is the core's: a quarter of the
+gap (4.5 d of H = 18) is about the paper's dense core at low e, and wherever the core sits (or
+whether it is one or two layers) the measure follows it."""
+
+
+MIN_HALF_ROWS = 3
+"""Fewest history rows in each half of a window for the profile drift to be judged."""
+
+
+def core_volume_fraction(nu: np.ndarray, share: float = CORE_SHARE) -> float:
+    """Mean volume fraction of the densest ``share`` of the slices of one profile."""
+    k = max(1, int(round(share * len(nu))))
+    return float(np.mean(np.sort(np.asarray(nu))[-k:]))
 
 
 class Measurements:
@@ -28,16 +50,20 @@ class Measurements:
     snapshots handed to :meth:`sample` (a saved run's; then give ``scene`` and ``contact``, a
     ContactParams).  nslices: slices across 0 <= y <= H; trap_depth: a sphere whose centre is
     below y = trap_depth (above H - trap_depth) counts as trapped at the bottom (top) wall;
-    blocks: number of blocks of the block averages.  Prepare (here) / per sample
+    blocks: number of blocks of the block averages; history_every: steps between rows of the
+    profile history (0: none; a multiple of profile_every).  Prepare (here) / per sample
     (:meth:`sample`) / conclude (:meth:`results`); it only reads what it is given.
     """
 
     def __init__(self, sim, nslices: int = 20, series_every: int = 500,
                  profile_every: int = 2000, average_from: int = 0, trap_depth: float = 0.0,
-                 blocks: int = 10, *, scene=None, contact=None):
+                 blocks: int = 10, *, history_every: int = 0, scene=None, contact=None):
         if profile_every % series_every:
             raise ValueError(f"profile_every = {profile_every} must be a multiple of "
                              f"series_every = {series_every}")
+        if history_every % profile_every:
+            raise ValueError(f"history_every = {history_every} must be 0 or a multiple of "
+                             f"profile_every = {profile_every}")
         sc = sim.scene if sim is not None else scene
         contact = sim.params.contact if sim is not None else contact
         self.h, self.lx, self.lz = sc.gap, sc.box[0], sc.box[2]
@@ -55,6 +81,10 @@ class Measurements:
         self.series = {k: [] for k in SERIES}
         self.profiles = {k: [] for k in PROFILE_FIELDS}
         self.profile_steps: list[int] = []
+        self.history_every = history_every
+        self.history = {k: [] for k in HISTORY_SCALARS + PROFILE_FIELDS}
+        self.window_sum = np.zeros((len(PROFILE_FIELDS), nslices))  # this history window's
+        self.window_count = 0                                        # profile samples
         self.trap_since = np.full(self.n_flow, -1, dtype=np.int64)  # step a sphere got trapped
         self.trap_wall = np.zeros(self.n_flow, dtype=np.int64)
         self.residence: list[tuple[int, int]] = []  # (wall, steps) of finished trappings
@@ -68,8 +98,13 @@ class Measurements:
         """Whether ``step`` takes a profile sample (every profile_every from average_from on)."""
         return step % self.profile_every == 0 and step >= self.average_from
 
+    def slices_due(self, step: int) -> bool:
+        """Whether ``step`` computes the slice fields: for the average or for the history."""
+        return self.profile_due(step) or (self.history_every > 0
+                                           and step % self.profile_every == 0)
+
     def __call__(self, sim) -> None:
-        self.sample(sim.snapshot(pairs=self.profile_due(sim.step), acc=False))
+        self.sample(sim.snapshot(pairs=self.slices_due(sim.step), acc=False))
 
     def sample(self, snap: Snapshot) -> None:
         """Take one sample from a snapshot (of a live run or a saved one): the time series
@@ -94,8 +129,14 @@ class Measurements:
         self._track_trapping(status, step)
         for k in SERIES:
             self.series[k].append(row[k])
-        if self.profile_due(step):
-            self._sample_profile(snap)
+        if self.slices_due(step):
+            vals = self._slice_values(snap)
+            if self.profile_due(step):
+                for k in PROFILE_FIELDS:
+                    self.profiles[k].append(vals[k])
+                self.profile_steps.append(step)
+            if self.history_every:
+                self._add_to_history(vals, step, snap.time)
 
     def _track_trapping(self, status: np.ndarray, step: int) -> None:
         was = self.trap_since >= 0
@@ -108,7 +149,8 @@ class Measurements:
         self.trap_since[entered] = step
         self.trap_wall[entered] = status[entered]
 
-    def _sample_profile(self, snap: Snapshot) -> None:
+    def _slice_values(self, snap: Snapshot) -> dict:
+        """One snapshot's slice fields, by PROFILE_FIELDS name ((nslices,) each)."""
         x_all, v_all = snap.x, snap.v
         x, v = x_all[: self.n_flow], v_all[: self.n_flow]
         contacts = M.contact_list(x_all, v_all, self.n_flow, self.box, False, self.kn,
@@ -118,25 +160,89 @@ class Measurements:
                 "s": sf.shear_stress, "sigma_yy_kinetic": sf.stress_kinetic[:, 1, 1],
                 "sigma_yy_contact": sf.stress_contact[:, 1, 1],
                 "s_kinetic": -sf.stress_kinetic[:, 0, 1], "s_contact": -sf.stress_contact[:, 0, 1]}
-        for k in PROFILE_FIELDS:
-            self.profiles[k].append(vals[k])
-        self.profile_steps.append(snap.step)
+        return vals
+
+    def _add_to_history(self, vals: dict, step: int, time: float) -> None:
+        """Add a sample to this window's sums; at a window's end, append the window's mean."""
+        self.window_sum += np.array([vals[k] for k in PROFILE_FIELDS])
+        self.window_count += 1
+        if step % self.history_every:
+            return
+        mean = self.window_sum / self.window_count
+        row = dict(zip(PROFILE_FIELDS, mean))
+        edges = M.slice_edges(self.h, self.nslices)
+        y = 0.5 * (edges[1:] + edges[:-1])
+        if self.nslices >= 2:
+            row["slip_bottom"], row["slip_top"] = M.slip_velocities(y, row["u"], self.h,
+                                                                    self.wall_speed)
+        else:
+            row["slip_bottom"] = row["slip_top"] = float("nan")
+        row.update(step=step, time=time, samples=self.window_count,
+                   nu_core=core_volume_fraction(row["nu"]))
+        for k in self.history:
+            self.history[k].append(row[k])
+        self.window_sum[:] = 0.0
+        self.window_count = 0
 
     # ------------------------------------------------------------------ results
     def series_arrays(self) -> dict:
         return {k: np.asarray(v) for k, v in self.series.items()}
 
+    def history_arrays(self) -> dict:
+        """The profile history: per row the HISTORY_SCALARS and the (rows, nslices) window means
+        of the PROFILE_FIELDS, with ``y`` the slice centres (d)."""
+        out = {k: np.asarray(self.history[k]) for k in HISTORY_SCALARS}
+        for k in PROFILE_FIELDS:
+            out[k] = np.asarray(self.history[k], dtype=float).reshape(-1, self.nslices)
+        edges = M.slice_edges(self.h, self.nslices)
+        out["y"] = 0.5 * (edges[1:] + edges[:-1])
+        return out
+
     def steady_step(self, window_steps: int, tol: float = 0.1, drift: float | None = None,
-                    after_step: int = -1, fraction: float = 0.0) -> int | None:
+                    after_step: int = -1, fraction: float = 0.0, slip_drift: float | None = None,
+                    nu_drift: float | None = None) -> int | None:
         """First step at which the temperature series meets the 10 % criterion (and the drift
         bound, if given) over a window of ``window_steps`` steps (M.steady_index), or None.
         Windows ending at or before ``after_step`` are skipped (already checked); ``fraction``:
-        the window's least share of the series so far (M.steady_index)."""
+        the window's least share of the series so far (M.steady_index).  With ``slip_drift``
+        (V) or ``nu_drift``, the profile history must also hold still over the same window
+        (:meth:`profile_drifts`): each wall's slip and the core volume fraction may change by at
+        most that much between the window's two halves."""
         s = self.series_arrays()
         w = max(2, window_steps // self.series_every)
         first = int(np.searchsorted(s["step"], after_step, side="right"))
-        k = M.steady_index(s["T"], w, tol, drift, first, fraction) if len(s["T"]) >= w else None
+        accept = None
+        if slip_drift is not None or nu_drift is not None:
+            def accept(i0: int, i1: int) -> bool:
+                d = self.profile_drifts(int(s["step"][i0]), int(s["step"][i1]))
+                return d is not None and all(
+                    bound is None or abs(d[key]) <= bound
+                    for key, bound in (("slip_bottom", slip_drift), ("slip_top", slip_drift),
+                                       ("nu_core", nu_drift)))
+        k = (M.steady_index(s["T"], w, tol, drift, first, fraction, accept)
+             if len(s["T"]) >= w else None)
         return None if k is None else int(s["step"][k])
+
+    def profile_drifts(self, step0: int, step1: int) -> dict | None:
+        """Change (second half's mean minus first half's) of each wall's slip (V), the core
+        volume fraction and the mean temperature (relative) over the history rows whose windows
+        lie in (step0, step1]; None where a half has fewer than MIN_HALF_ROWS rows (too short a
+        history to judge)."""
+        h = self.history_arrays()
+        steps = h["step"]
+        if len(steps) == 0:
+            return None
+        rows = np.nonzero((steps - self.history_every >= step0) & (steps <= step1))[0]
+        half = len(rows) // 2
+        if half < MIN_HALF_ROWS:
+            return None
+        a, b = rows[:half], rows[len(rows) - half:]
+        out = {k: float(np.mean(h[k][b]) - np.mean(h[k][a]))
+               for k in ("slip_bottom", "slip_top", "nu_core")}
+        t_mean = h["T"].mean(axis=1)  # slice-averaged; reported, the series tests T
+        out["T_relative"] = float((t_mean[b].mean() - t_mean[a].mean()) / t_mean[rows].mean())
+        out["window"] = [int(steps[rows[0]] - self.history_every), int(steps[rows[-1]])]
+        return out
 
     def results(self) -> dict:
         """Time-averaged profiles (mean and block-averaged standard error) over the profile
@@ -187,6 +293,12 @@ class Measurements:
         st["residence"] = np.asarray(self.residence, dtype=np.int64).reshape(-1, 2)
         st["wall_prev"] = np.asarray(self.wall_prev, dtype=np.float64)
         st["wall_prev_steps"] = np.asarray(self.wall_prev_steps, dtype=np.int64)
+        for k in HISTORY_SCALARS:
+            st[f"history_{k}"] = np.asarray(self.history[k], dtype=float)
+        for k in PROFILE_FIELDS:
+            st[f"history_{k}"] = np.asarray(self.history[k], dtype=float).reshape(-1, self.nslices)
+        st["history_window_sum"] = self.window_sum.copy()
+        st["history_window_count"] = np.asarray(self.window_count, dtype=np.int64)
         return st
 
     def load_state(self, st: dict) -> None:
@@ -198,3 +310,9 @@ class Measurements:
         if "wall_prev" in st:
             self.wall_prev = np.asarray(st["wall_prev"], dtype=np.float64)
             self.wall_prev_steps = int(st["wall_prev_steps"])
+        if "history_window_sum" in st:
+            self.history = {k: list(st[f"history_{k}"]) for k in self.history}
+            for k in ("step", "samples"):
+                self.history[k] = [int(a) for a in self.history[k]]
+            self.window_sum = np.array(st["history_window_sum"], dtype=float)
+            self.window_count = int(st["history_window_count"])

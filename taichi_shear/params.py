@@ -261,6 +261,19 @@ class RunParams:
     steady_fraction: float = spec(0.5, float, lo=0.0, hi=1.0,
                                   doc="the steady window also spans at least this fraction of "
                                       "the run so far (0.5: its last half; 0: a fixed window)")
+    steady_slip_drift: float | None = spec(0.02, float, lo=0.0, hi=1.0, lo_open=True,
+                                           optional=True, unit="V",
+                                           doc="shear cell: allowed change of each wall's slip "
+                                               "between the steady window's halves (none: "
+                                               "not tested)")
+    steady_nu_drift: float | None = spec(0.01, float, lo=0.0, hi=1.0, lo_open=True,
+                                         optional=True,
+                                         doc="shear cell: allowed change of the core volume "
+                                             "fraction (densest quarter of the slices) between "
+                                             "the steady window's halves (none: not tested)")
+    history_window: int = spec(10, int, lo=0, hi=10**6,
+                               doc="shear cell: profile samples averaged into one row of the "
+                                   "profile history, history.npz (0: no history)")
     average_steps: int = spec(100_000, int, lo=1, hi=10**12,
                               doc="with until_steady: steps averaged once steady (or, if never "
                                   "steady, the last steps before run.steps, flagged)")
@@ -304,6 +317,7 @@ RUN_SECTIONS = {
     "backend": ("arch", "precision", "threads", "mode"),
     "output": ("out", "progress", "slices", "series_every", "profile_every", "sample_from",
                "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",
+               "steady_slip_drift", "steady_nu_drift", "history_window",
                "average_steps", "trap_depth", "blocks", "checkpoint_every", "snapshot_every"),
     "live": ("live", "movie_every", "movie_view", "movie_color", "movie_width", "movie_height"),
 }
@@ -350,6 +364,13 @@ class Params:
         if r.profile_every % r.series_every:
             raise ParameterError(f"run.profile_every = {r.profile_every} must be a multiple of "
                                  f"run.series_every = {r.series_every}")
+        profile_test = r.steady_slip_drift is not None or r.steady_nu_drift is not None
+        if (r.until_steady and profile_test and self.scene.kind == "shear"
+                and r.history_window == 0):
+            raise ParameterError("run.history_window = 0 keeps no profile history, which the "
+                                 "steady criterion's run.steady_slip_drift and "
+                                 "run.steady_nu_drift read: set run.history_window >= 1 or "
+                                 "both bounds to none")
         for name in ("checkpoint_every", "snapshot_every") + (("movie_every",) if r.live else ()):
             val = getattr(r, name)
             if val and val % r.series_every:

@@ -32,7 +32,8 @@ CHECKPOINT = "checkpoint.npz"
 LOCK = "run.lock"
 RUN_FILES = ("summary.json", CHECKPOINT, "live.json", "last_good.npz", "final_state.npz", "final_state.xyz",
              "final_state.vtk", "profile.csv", "profile.npz", "profile.png", "timeseries.csv",
-             "timeseries.npz", "temperature.png", "latest.png", "profiles_ekt.png")
+             "timeseries.npz", "temperature.png", "latest.png", "profiles_ekt.png", "history.csv",
+             "history.npz", "history.png")
 """The files a run writes into its folder (besides movie_<view>.mp4 and snapshots/; a sweep's
 run.log and worker.json are the sweep's, and stay)."""
 
@@ -100,10 +101,17 @@ class Job:
         self.meas = None
         observer = {"shear": Measurements, "simple_shear": ShearBoxMeasurements}.get(
             self.sim.scene.name)
+        self.profile_bounds: dict = {}
         if observer is not None:
             start = 10**18 if r.until_steady else int(r.steps * r.sample_from)
+            extra = {}
+            if observer is Measurements:
+                extra["history_every"] = r.history_window * r.profile_every
+                if r.history_window:
+                    self.profile_bounds = {"slip_drift": r.steady_slip_drift,
+                                           "nu_drift": r.steady_nu_drift}
             self.meas = observer(self.sim, r.slices, r.series_every, r.profile_every,
-                                 start, r.trap_depth, r.blocks)
+                                 start, r.trap_depth, r.blocks, **extra)
         if resume:
             self._resume(os.path.join(resume, CHECKPOINT))
         if r.checkpoint_every:
@@ -209,7 +217,7 @@ class Job:
         r = self.p.run
         window = int(round(r.steady_window / self.sim.dt))
         return self.meas.steady_step(window, r.steady_tol, r.steady_drift, after_step,
-                                     r.steady_fraction)
+                                     r.steady_fraction, **self.profile_bounds)
 
     def _run_transient(self) -> None:
         """Run until the steady criterion holds, at most to run.steps - run.average_steps; then
@@ -242,6 +250,7 @@ class Job:
             scalars = {k: v for k, v in res.items() if k not in ("series", "profile")}
             if self.p.run.until_steady:
                 scalars["steady_step"] = self._steady_step()
+            self._write_history(scalars, meta)
             scalars["average_from_step"] = int(min(self.meas.average_from, sim.step))
             meta["measurements"] = scalars
             io.write_profile(os.path.join(out, "timeseries"), res["series"], meta)
@@ -257,6 +266,25 @@ class Job:
                 plot_run(os.path.join(out, "profile.png"), res["profile"], x, v, sc)
         io.write_json(os.path.join(out, "summary.json"), meta)
         return meta
+
+
+    def _write_history(self, scalars: dict, meta: dict) -> None:
+        """history.{csv,npz} and history.png where the run kept a profile history; the drifts
+        of its last window (the steady window's length, or the run's last half) go into the
+        summary's measurements."""
+        hist_every = getattr(self.meas, "history_every", 0)
+        if not hist_every or not self.meas.history["step"]:
+            return
+        hist = self.meas.history_arrays()
+        window = int(round(self.p.run.steady_window / self.sim.dt))
+        end = int(hist["step"][-1])
+        start = max(0, min(end - window, end // 2))
+        scalars["profile_drifts"] = self.meas.profile_drifts(start, end)
+        io.write_history(os.path.join(self.out, "history"), hist, meta)
+        if len(hist["step"]) >= 2:
+            from render.plots import plot_history
+
+            plot_history(os.path.join(self.out, "history.png"), hist, self.sim.scene.gap)
 
 
 def run_job(p: Params, resume: str | None = None, overwrite: bool = False) -> dict:
@@ -277,7 +305,9 @@ def resume_params(folder: str) -> Params:
 CHECKPOINT_KEYS = ("x", "v", "acc", "step", "wall_force", "wall_steps", "n_flow", "wall_id")
 OPTIONAL_MEASUREMENT_KEYS = {"wall_prev", "wall_prev_steps"}
 """Measurement state a checkpoint may lack: one written before the wall sums became a running
-counter held wall sums since the last sample, which is what a reading of zero means."""
+counter held wall sums since the last sample, which is what a reading of zero means.  (Keys
+starting with ``history_`` are optional too: a checkpoint from before the profile history
+continues with an empty one.)"""
 
 
 def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) -> None:
@@ -309,7 +339,8 @@ def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) 
         raise io.StateFileError(f"{path}: negative step count")
     if meas is not None:
         fresh = meas.state()
-        wanted = set(fresh) - OPTIONAL_MEASUREMENT_KEYS
+        wanted = {k for k in fresh if k not in OPTIONAL_MEASUREMENT_KEYS
+                  and not k.startswith("history_")}
         have = {k[2:] for k in state if k.startswith("m_")}
         if wanted - have:
             raise io.StateFileError(f"{path}: the measurements' state is incomplete (missing "

@@ -25,8 +25,9 @@ def params(out, steps, **run):
 
 
 def test_resumed_run_is_bit_identical(tmp_path):
-    whole = run_job(params(tmp_path / "whole", 4000))
-    run_job(params(tmp_path / "split", 2000, sample_from=0.5))  # stops at 2000 with a checkpoint
+    # history rows every 3 profile samples (1500 steps): the split at 2000 falls mid-window
+    whole = run_job(params(tmp_path / "whole", 4000, history_window=3))
+    run_job(params(tmp_path / "split", 2000, sample_from=0.5, history_window=3))  # checkpoint
     p = resume_params(str(tmp_path / "split"))
     p.run.steps = 4000
     p.validate()
@@ -40,6 +41,12 @@ def test_resumed_run_is_bit_identical(tmp_path):
     tb = np.load(tmp_path / "split" / "timeseries.npz")
     for k in ("step", "T", "p_bottom", "s_top"):
         assert np.array_equal(ta[k], tb[k]), k
+    # the profile history goes on across the checkpoint as if never split (the open window's
+    # sums travel in the checkpoint)
+    ha, hb = np.load(tmp_path / "whole" / "history.npz"), np.load(tmp_path / "split" / "history.npz")
+    assert list(ha["step"]) == [1500, 3000] and list(ha["samples"]) == [3, 3]
+    for k in ("step", "samples", "slip_bottom", "nu_core", "nu", "u", "s"):
+        assert np.array_equal(ha[k], hb[k]), k
 
 
 def test_sigterm_writes_a_checkpoint_and_the_run_resumes(tmp_path):
@@ -104,8 +111,10 @@ def test_slice_stresses_agree_with_the_walls(tmp_path):
 
 
 def test_until_steady_mode(tmp_path):
+    # history rows every 1000 steps: enough of them in a window of half the run to judge the
+    # slip and core drifts as well as T's
     p = params(tmp_path / "u", 60000, until_steady=True, steady_window=2.0,
-               average_steps=4000, checkpoint_every=0)
+               average_steps=4000, checkpoint_every=0, history_window=2)
     job = Job(p)
     summary = job.run()
     m = summary["measurements"]

@@ -199,3 +199,70 @@ def test_measurements_of_saved_snapshots_equal_the_live_ones_and_observers_only_
     bare.advance(3000)
     np.testing.assert_array_equal(bare.engine.positions(), sim.engine.positions())
     np.testing.assert_array_equal(bare.wall_impulse()[0], sim.wall_impulse()[0])
+
+
+def test_history_rows_are_window_means_of_the_profile_samples():
+    """Each row of the profile history is the mean of the profile samples of its window (every
+    profile_every steps, from the start whatever average_from says), its slips and core
+    volume fraction are those of the row's own mean profile."""
+    from conftest import make_params
+
+    from taichi_shear.observers import Measurements, core_volume_fraction
+    from taichi_shear.simulation import Simulation
+
+    p = make_params({"n": 300, "lx": 8.0, "lz": 6.0, "h": 6.0, "seed": 2, "init": "linear",
+                     "init_fluct": 0.1}, {"e": 0.8}, {}).validate()
+    sim = Simulation(p)
+    meas = Measurements(sim, nslices=8, series_every=250, profile_every=500, average_from=0,
+                        history_every=1500)
+    sim.advance(4500)
+    h = meas.history_arrays()
+    assert list(h["step"]) == [1500, 3000, 4500] and list(h["samples"]) == [3, 3, 3]
+    steps = np.array(meas.profile_steps)  # 0, 500, ..., 4500: the average's own samples
+    for j, end in enumerate(h["step"]):
+        inside = (steps > end - 1500) & (steps <= end)
+        for k in ("nu", "u", "s", "T"):
+            want = np.mean(np.array(meas.profiles[k])[inside], axis=0)
+            np.testing.assert_allclose(h[k][j], want, rtol=1e-12, atol=1e-15)
+        slips = M.slip_velocities(h["y"], h["u"][j], 6.0, 1.0)
+        assert (h["slip_bottom"][j], h["slip_top"][j]) == slips
+        assert h["nu_core"][j] == core_volume_fraction(h["nu"][j])
+    assert core_volume_fraction(np.array([0.1, 0.5, 0.2, 0.6]), share=0.5) == 0.55
+
+
+def test_steady_criterion_rejects_a_drifting_slip_or_core():
+    """The temperature alone is steady; a slip that keeps rising (or a core that keeps
+    compacting) by more than its bound between the window's halves keeps the run unsteady,
+    and the same history held still passes; too short a history is never judged steady."""
+    from taichi_shear import scenes
+    from taichi_shear.observers import Measurements
+    from taichi_shear.params import ContactParams
+
+    sc = scenes.shear_cell(300, np.pi / 5, lx=8.0, lz=6.0, h=6.0, seed=2)
+
+    def measurements(slip_rise, nu_rise, rows=40):
+        m = Measurements(None, nslices=4, series_every=100, profile_every=100,
+                         history_every=1000, scene=sc, contact=ContactParams())
+        steps = np.arange(1, rows * 10 + 1) * 100
+        m.series["step"], m.series["T"] = list(steps), list(np.full(len(steps), 1e-3))
+        for j in range(rows):
+            frac = j / (rows - 1)
+            m.history["step"].append(1000 * (j + 1))
+            m.history["slip_bottom"].append(0.1 + slip_rise * frac)
+            m.history["slip_top"].append(0.1)
+            m.history["nu_core"].append(0.5 + nu_rise * frac)
+            m.history["T"].append(np.full(4, 1e-3))
+        return m
+
+    def steady(m):
+        return m.steady_step(1000, 0.1, 0.03, -1, 0.5, slip_drift=0.02, nu_drift=0.01)
+
+    assert steady(measurements(0.0, 0.0)) is not None
+    # a steady rise of r over the 40 rows: halves of h rows each differ by h r / 39, and the
+    # shortest window judged has 3 rows a half
+    assert steady(measurements(0.5, 0.0)) is None  # 3 x 0.5 / 39 = 0.038 > 0.02 always
+    assert steady(measurements(0.06, 0.0)) is not None  # 10 x 0.06 / 39 = 0.015 <= 0.02
+    assert steady(measurements(0.0, 0.3)) is None  # 3 x 0.3 / 39 = 0.023 > 0.01 always
+    assert steady(measurements(0.0, 0.0, rows=5)) is None  # 2 rows a half: not judged
+    d = measurements(0.1, 0.0).profile_drifts(20000, 40000)
+    assert abs(d["slip_bottom"] - 0.1 * 10 / 39) < 1e-12 and d["nu_core"] == 0.0
