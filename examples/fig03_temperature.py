@@ -35,6 +35,7 @@ def temperature_history(scene: dict, e: float, steps: int, every: int) -> tuple:
     """(t, T) of one run from the linear profile: the space-averaged temperature every
     ``every`` steps (the mean over spheres of |v - u(y)|^2 / 3)."""
     p = Params.from_dict({"scene": {"psi": "pi/5", "init": "linear", "init_fluct": 0.1,
+                                    "placement": "lattice",
                                     "seed": 1, **scene},
                           "contact": {"e": e}, "run": {"progress": False}}).validate()
     sim = Simulation(p)

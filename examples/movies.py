@@ -39,7 +39,7 @@ def continue_with_movie(case_dir: str, path: str, view: str, coloring: str, fram
     from taichi_shear.simulation import Simulation
 
     state, meta = read_state(os.path.join(case_dir, "final_state.npz"))
-    p = Params.from_dict(meta["params"])
+    p = Params.from_saved(meta["params"])
     p.run.progress, p.run.out = False, tempfile.mkdtemp(prefix="movie-")
     sim = Simulation(p)
     sim.restore(state["x"], state["v"], state["acc"], int(state["step"]))

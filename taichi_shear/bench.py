@@ -77,8 +77,10 @@ def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
 
     lx, lz = cell_size(n)
     p = Params.from_dict({
+        # the lattice start: the same cell as every earlier benchmark, and set up in seconds
+        # at N = 10^6, where the random placement's push-off would take minutes
         "scene": {"kind": "shear", "n": n, "lx": lx, "lz": lz, "psi": "pi/5", "init": "linear",
-                  "init_fluct": 0.1, "seed": 12345},
+                  "init_fluct": 0.1, "seed": 12345, "placement": "lattice"},
         "contact": {"kn": 2e5, "e": 0.7},
         "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
                 "skin": skin, "progress": False, "steps_per_launch": 1000},

@@ -59,7 +59,7 @@ def params_from_args(args: argparse.Namespace) -> Params:
     if not isinstance(meta.get("params"), dict):
         raise ParameterError(f"{os.path.join(args.resume, CHECKPOINT)}: no parameters in its "
                              f"meta entry: not a taichi-shear checkpoint")
-    p = Params.from_dict(meta["params"])
+    p = Params.from_saved(meta["params"])
     p.run.out = args.resume
     p = apply_overrides(p, overrides)
     diff = trajectory_diff(meta["params"], p)  # before validate: the change is the error

@@ -92,10 +92,10 @@ def _coerce(value: Any, m: dict, name: str, from_text: bool) -> Any:
         if m["optional"]:
             return None
         raise ParameterError(f"{name} must be given ({_range_text(m)})")
+    if m["optional"] and isinstance(value, str) and value.strip().lower() in ("none", ""):
+        return None  # TOML has no null: an optional parameter is switched off by "none"
     if from_text and isinstance(value, str):
         low = value.strip().lower()
-        if m["optional"] and low in ("none", ""):
-            return None
         if kind is bool:
             if low in ("true", "1", "yes", "on"):
                 return True
@@ -173,7 +173,10 @@ class SceneParams:
     lz: float = spec(10.0, float, lo=0.0, lo_open=True, unit="d", doc="cell width along z")
     h: float = spec(18.0, float, lo=1.0, unit="d", doc="gap between the bumpy walls' tops")
     wall: str = spec("hex", str, choices=U.WALL_KINDS, doc="bumpy wall kind")
-    init: str = spec("rest", str, choices=U.INITS,
+    placement: str = spec("random", str, choices=U.PLACEMENTS,
+                          doc="shear cell: flowing spheres placed at random (pushed apart "
+                              "until none overlap) or on a jittered lattice")
+    init: str = spec("linear", str, choices=U.INITS,
                      doc="initial velocities: at rest, or u = y/H")
     init_fluct: float = spec(0.0, float, lo=0.0, hi=10.0, unit="V",
                              doc="std of Gaussian initial velocity noise per component")
@@ -303,8 +306,8 @@ class RunParams:
 
 
 SCENE_KIND_FIELDS = {
-    "shear": ("n", "psi", "lx", "lz", "h", "wall", "init", "init_fluct", "wall_speed",
-              "flat_walls", "seed"),
+    "shear": ("n", "psi", "lx", "lz", "h", "wall", "placement", "init", "init_fluct",
+              "wall_speed", "flat_walls", "seed"),
     "binary": ("partner", "speed", "impact", "copies"),
     "box": ("n", "phi", "temperature", "seed"),
     "simple_shear": ("n", "phi", "shear_rate", "init_fluct", "seed"),
@@ -484,6 +487,18 @@ class Params:
                 setattr(sec, key, _coerce(value, known[key].metadata, f"{sec_name}.{key}", False))
         return p
 
+    @classmethod
+    def from_saved(cls, data: dict) -> Params:
+        """:meth:`from_dict` of a saved run's parameters (a summary's or checkpoint's): a
+        parameter the saved dict lacks was added after the run was made, and takes the value
+        it had in effect then (:data:`LEGACY_DEFAULTS`), not today's default."""
+        data = {sec: dict(vals) for sec, vals in data.items()}
+        for name, value in LEGACY_DEFAULTS.items():
+            sec, key = name.split(".")
+            if sec in data:
+                data[sec].setdefault(key, value)
+        return cls.from_dict(data)
+
 
 RESUME_SAFE = frozenset({
     "run.steps", "run.average_steps", "run.threads", "run.steps_per_launch", "run.progress",
@@ -495,10 +510,19 @@ often it writes, the live viewer and the thread count.  Every other parameter de
 trajectory or the measurements' layout and must equal the checkpoint's."""
 
 
+LEGACY_DEFAULTS = {
+    "scene.placement": "lattice", "scene.init": "rest", "run.history_window": 0,
+    "run.steady_slip_drift": None, "run.steady_nu_drift": None,
+}
+"""What a saved run made before these parameters existed had in effect: the lattice start and
+the start at rest (the defaults until random placement and the linear start replaced them),
+no profile history and no profile bounds in the steady criterion."""
+
+
 def trajectory_diff(old: dict, new: Params) -> list[tuple[str, Any, Any]]:
     """(name, old value, new value) of every parameter outside :data:`RESUME_SAFE` in which
     ``new`` (validated or not) differs from ``old`` (a :meth:`Params.to_dict` of a saved run)."""
-    ref = Params.from_dict(old).validate().to_dict()
+    ref = Params.from_saved(old).validate().to_dict()
     now = new.to_dict()
     diff = []
     for sec, values in now.items():

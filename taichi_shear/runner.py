@@ -297,7 +297,7 @@ def run_job(p: Params, resume: str | None = None, overwrite: bool = False) -> di
 def resume_params(folder: str) -> Params:
     """The parameters a checkpoint was written with (unvalidated, for overrides)."""
     _, meta = io.read_state(os.path.join(folder, CHECKPOINT))
-    p = Params.from_dict(meta["params"])
+    p = Params.from_saved(meta["params"])
     p.run.out = folder
     return p
 

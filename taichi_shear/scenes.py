@@ -8,10 +8,16 @@
 * ``simple_shear_box``: the same cube with Lees-Edwards (sliding) boundaries in y at a shear rate,
   started with the linear profile u = shear_rate (y - L/2) plus thermal noise.
 
-Flowing spheres are placed on a staggered lattice fitted to the free region (square layers along y,
-alternate layers shifted by half a spacing in x and z), a seeded random subset of its sites is kept
-and each sphere is jittered inside a ball small enough that no two spheres can overlap.  Random
-sequential addition would jam near a volume fraction of 0.38, below the paper's 0.45.
+In the shear cell the flowing spheres are placed at random by default (``placement = "random"``,
+:func:`place_random`): centres drawn uniformly in the free region, then pushed apart until no two
+overlap (and none overlaps a wall sphere), which gives a disordered packing like the paper's
+random placement at any volume fraction well below jamming (0.64).  Random sequential addition,
+the literal reading, would jam near 0.38, below the paper's 0.45; melting a lattice by an elastic
+run would need the engine to build a scene.  ``placement = "lattice"`` (and the boxes) use a
+staggered lattice fitted to the free region (square layers along y, alternate layers shifted by
+half a spacing in x and z): a seeded random subset of its sites is kept and each sphere is
+jittered inside a ball small enough that no two spheres can overlap.  From rest that start
+crystallises (docs/reproduction.md, "Both initial states").
 """
 
 from __future__ import annotations
@@ -205,6 +211,63 @@ def place_flowing(
     return p
 
 
+PUSH_MARGIN = 1e-3
+"""Separation (d) beyond contact that :func:`place_random` pushes overlapping pairs to, so that
+the push-off ends in a finite number of sweeps with every distance >= 1."""
+
+PUSH_SWEEPS = 20_000
+"""Most push-off sweeps :func:`place_random` makes before it gives up (a few hundred suffice
+at the paper's volume fraction)."""
+
+
+def place_random(
+    rng: np.random.Generator, n: int, lx: float, lz: float, y_draw: tuple[float, float],
+    y_keep: tuple[float, float], obstacles: np.ndarray, box,
+) -> np.ndarray:
+    """(n, 3) centres, periodic in x and z, at least 1 apart and 1 from every obstacle: drawn
+    uniformly in [0, lx) x y_draw x [0, lz), then pushed apart.  Each sweep finds the pairs
+    closer than 1 + PUSH_MARGIN (scipy's k-d tree) and moves both spheres of a pair half the
+    way to that separation along their line of centres (a sphere against an obstacle the whole
+    way), keeping centres within y_keep.  Raises ValueError if PUSH_SWEEPS sweeps leave an
+    overlap (n too large for the region)."""
+    from scipy.spatial import cKDTree
+
+    x = np.column_stack([rng.uniform(0.0, lx, n), rng.uniform(*y_draw, n),
+                         rng.uniform(0.0, lz, n)])
+    obstacles = np.zeros((0, 3)) if obstacles is None else obstacles
+    lo = min(y_keep[0], float(obstacles[:, 1].min()) if len(obstacles) else y_keep[0]) - 2.0
+    span = 2.0 * (max(y_keep[1], float(obstacles[:, 1].max()) if len(obstacles) else 0.0)
+                  - lo) + 4.0
+    period = np.array([lx, 0.0, lz])
+    for _ in range(PUSH_SWEEPS):
+        allx = np.vstack([x, obstacles])
+        folded = np.column_stack([allx[:, 0] % lx, allx[:, 1] - lo, allx[:, 2] % lz])
+        tree = cKDTree(folded, boxsize=[lx, span, lz])
+        pairs = tree.query_pairs(1.0 + PUSH_MARGIN, output_type="ndarray")
+        pairs = pairs[pairs[:, 0] < n]  # i < j: i is always a flowing sphere
+        if len(pairs) == 0:
+            break
+        d = allx[pairs[:, 0]] - allx[pairs[:, 1]]
+        d -= np.round(d / np.where(period > 0, period, 1.0)) * period  # x, z minimum image
+        dist = np.linalg.norm(d, axis=1)
+        if dist.min() >= 1.0:
+            break
+        gap = (1.0 + PUSH_MARGIN - dist) / np.maximum(dist, 1e-12)
+        both = pairs[:, 1] < n
+        share = np.where(both, 0.5, 1.0)[:, None]
+        move = np.zeros_like(x)
+        np.add.at(move, pairs[:, 0], share * gap[:, None] * d)
+        np.add.at(move, pairs[both, 1], -0.5 * gap[both, None] * d[both])
+        x += move
+        x[:, 1] = np.clip(x[:, 1], *y_keep)
+        x[:, 0] %= lx
+        x[:, 2] %= lz
+    else:
+        raise ValueError(f"{n} spheres could not be pushed apart in the free region within "
+                         f"{PUSH_SWEEPS} sweeps (too dense: use placement = 'lattice')")
+    return x
+
+
 def _near_any(c: np.ndarray, others: np.ndarray, box) -> bool:
     d = displacement_np(c, others, box, False)
     return bool(np.min(np.einsum("ij,ij->i", d, d)) < 1.0)
@@ -269,9 +332,12 @@ def shear_cell(
     wall_speed: float = 1.0,
     seed: int = 0,
     flat_walls: bool = True,
+    placement: str = "random",
 ) -> Scene:
     """The paper's plane shear cell (PHYSICS.md): bumpy walls with tops at y = 0 and y = H, flat walls
-    at y = -1 and y = H + 1, flowing spheres placed between y = 0.5 and H - 0.5."""
+    at y = -1 and y = H + 1, flowing spheres placed between y = 0.5 and H - 0.5 (at random or on
+    a jittered lattice, see the module doc; either may let a sphere sink into the gaps between
+    wall spheres, never into one or below a flat wall)."""
     rng = np.random.default_rng(seed)
     if wall == "hex":
         wxz = W.hex_wall_xz(psi, lx, lz)
@@ -285,8 +351,12 @@ def shear_cell(
     # outer layers touch the wall tops; the jitter may push a sphere into the gaps between wall
     # spheres (so the moving wall can set a packing at rest in motion), never into a wall sphere
     xw = np.vstack(walls)
-    xf = place_flowing(rng, n, lx, h - 1.0, lz, 0.5, False, obstacles=xw,
-                       box=(lx, h + 2.0, lz))
+    if placement == "random":
+        xf = place_random(rng, n, lx, lz, (0.5, h - 0.5), (-0.5, h + 0.5), xw,
+                          (lx, h + 2.0, lz))
+    else:
+        xf = place_flowing(rng, n, lx, h - 1.0, lz, 0.5, False, obstacles=xw,
+                           box=(lx, h + 2.0, lz))
     vf = initial_velocities(rng, xf[:, 1], h, init, init_fluct, wall_speed)
     vw = np.zeros_like(xw)
     vw[len(bottom_xz):, 0] = wall_speed
@@ -306,7 +376,7 @@ def shear_cell(
         wall_id=np.concatenate([np.zeros(len(bottom_xz), int), np.ones(len(top_xz), int)]),
         accessible_volume=vol,
         info={"walls": [len(bottom_xz), len(top_xz)], "psi": psi, "H": h, "wall": wall,
-              "wall_speed": wall_speed},
+              "wall_speed": wall_speed, "placement": placement},
     )
 
 

@@ -58,7 +58,7 @@ def build_scene(p: Params) -> scenes.Scene:
     s = p.scene
     if s.kind == "shear":
         return scenes.shear_cell(s.n, s.psi, s.lx, s.lz, s.h, s.wall, s.init, s.init_fluct,
-                                 s.wall_speed, s.seed, s.flat_walls)
+                                 s.wall_speed, s.seed, s.flat_walls, s.placement)
     if s.kind == "binary":
         return scenes.binary_collision(s.partner, s.speed, s.impact, copies=s.copies,
                                        phase_span=s.speed * p.time_step())

@@ -25,6 +25,7 @@ WALL_SPEED = 1.0
 SCENE_KINDS = ("shear", "binary", "box", "simple_shear")
 WALL_KINDS = ("hex", "disordered")
 INITS = ("rest", "linear")
+PLACEMENTS = ("random", "lattice")
 PARTNERS = ("sphere", "wall_sphere", "flat_wall")
 PRECISIONS = ("f64", "f32")
 ARCHES = ("cpu", "gpu", "cuda", "vulkan")

@@ -47,9 +47,10 @@ def test_accessible_volume_flat_limit_and_resolution():
     assert empty == pytest.approx(20.0 * 10.0 * 1.0)
 
 
-def test_initial_placement_has_no_overlap():
+@pytest.mark.parametrize("placement", ["random", "lattice"])
+def test_initial_placement_has_no_overlap(placement):
     for psi in (math.pi / 5, math.pi / 3):
-        sc = scenes.shear_cell(3132, psi, seed=2)
+        sc = scenes.shear_cell(3132, psi, seed=2, placement=placement)
         assert scenes.min_distance(sc.x, sc.box, False, sc.n_flow) >= 1.0
         y = sc.x[: sc.n_flow, 1]
         # the outer layers may sink into the gaps between wall spheres, never below the flat walls
@@ -57,6 +58,29 @@ def test_initial_placement_has_no_overlap():
         assert y.min() < 0.5 and y.max() > sc.info["H"] - 0.5
     box = scenes.periodic_box(500, 0.5, seed=1)
     assert scenes.min_distance(box.x, box.box, True) >= 1.0
+
+
+def test_random_placement_is_disordered():
+    """The default placement has no layers: the sphere counts in thin horizontal bins of the
+    core scatter as Poisson counts do (coefficient of variation 1/sqrt(mean), 0.23 here; a
+    bound of 0.3 leaves room for the push-off's short-range order), where the lattice's sit on
+    its layers (about 1.7 here); and every sphere stays above the flat walls."""
+    def spread(placement):
+        sc = scenes.shear_cell(3132, math.pi / 5, seed=0, placement=placement)
+        y = sc.x[: sc.n_flow, 1]
+        counts, _ = np.histogram(y, bins=np.arange(3.0, 15.0 + 1e-9, 0.1))
+        assert y.min() >= sc.y_lo + 0.5 and y.max() <= sc.y_hi - 0.5
+        return counts.std() / counts.mean(), 1.0 / math.sqrt(counts.mean())
+
+    cv, poisson = spread("random")
+    assert cv < 0.3 and abs(cv - poisson) < 0.07
+    assert spread("lattice")[0] > 1.0
+
+
+def test_random_placement_refuses_a_region_too_full(monkeypatch):
+    monkeypatch.setattr(scenes, "PUSH_SWEEPS", 5)
+    with pytest.raises(ValueError, match="could not be pushed apart"):
+        scenes.shear_cell(800, math.pi / 5, lx=8.0, lz=6.0, h=6.0, seed=0)
 
 
 def test_seeded_placement_is_reproducible():
