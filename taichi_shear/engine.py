@@ -70,7 +70,7 @@ from .state import (  # noqa: F401  (re-exported: the driver and the tests read 
     is_zero,
 )
 from .team import BINNED, DRIFTED, FLATTENED, FORCES, ROWS, SPIN_LIMIT, TEAM_SLOT, Team  # noqa: F401
-from .units import DIAMETER, RADIUS
+from .units import DASHPOT_VELOCITIES, DIAMETER, RADIUS
 from .units import MODES as UNIT_MODES
 
 MODES = UNIT_MODES  # the stepping modes (units.MODES)
@@ -86,7 +86,8 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
     scene: a :class:`taichi_shear.scenes.Scene`; kn, gamma_pp, gamma_wall: contact stiffness and
     damping (pair and infinite-mass partner); dt: time step (d/V); skin: Verlet skin (d);
     max_overlap: the overlap guard (d); dtype: ti.f64 or ti.f32; mode: "serial" or "parallel";
-    team: threads of the serial mode's persistent kernel (1 = one thread).
+    team: threads of the serial mode's persistent kernel (1 = one thread); dashpot: the
+    velocity the dashpot reads (ForceAssembly.dashpot_velocity).
     """
 
     def __init__(
@@ -102,11 +103,15 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
         mode: str = "serial",
         row_capacity: int = 48,
         team: int = 1,
+        dashpot: str = "predicted",
     ):
         if mode not in MODES:
             raise ValueError(f"mode={mode!r} is not one of {MODES}")
         if team < 1 or (team > 1 and mode != "serial"):
             raise ValueError(f"team={team}: at least 1, and more only in serial mode")
+        if dashpot not in DASHPOT_VELOCITIES:
+            raise ValueError(f"dashpot={dashpot!r} is not one of {DASHPOT_VELOCITIES}")
+        self.predict_dashpot = dashpot == "predicted"
         self.team = int(team)
         self.quiet_path = QUIET_PATH
         self.scene = scene

@@ -23,18 +23,30 @@ class ForceAssembly:
         self.wall_extra = ti.Vector.field(3, ti.f64, (max(1, t - 1), 2))
 
     @ti.func
-    def predicted_velocity(self, j):
-        """v(t + dt) predicted from the half-step velocity and the old acceleration (wall spheres
-        move at their constant wall velocity)."""
+    def dashpot_velocity(self, j):
+        """The velocity of sphere j the dashpot reads at t + dt (contact.dashpot): "predicted",
+        v(t + dt) predicted from the half-step velocity and the old acceleration; "half_step",
+        the half-step velocity v(t + dt/2) itself, as LAMMPS's pair gran/hooke reads it.  Wall
+        spheres move at their constant wall velocity."""
         v = self.v[j]
-        if j < self.n_flow:
-            v += self.half_dt * self.acc[j]
+        if ti.static(self.predict_dashpot):
+            if j < self.n_flow:
+                v += self.half_dt * self.acc[j]
         return v
+
+    @ti.func
+    def dashpot_vy(self, vy, ay):
+        """The y-velocity the dashpot reads from a half-step vy and acceleration ay (see
+        :meth:`dashpot_velocity`)."""
+        out = vy
+        if ti.static(self.predict_dashpot):
+            out = vy + self.half_dt * ay
+        return out
 
     @ti.func
     def flat_wall_forces(self, y, vy):
         """y-forces (rho_p d^2 V^2) of the bottom and top flat walls on a sphere at height y with
-        predicted y-velocity vy (zero when it does not touch them); branch-free."""
+        dashpot y-velocity vy (zero when it does not touch them); branch-free."""
         f_lo = ti.cast(0.0, self.dtype)
         f_hi = ti.cast(0.0, self.dtype)
         if ti.static(self.flat_walls):
@@ -102,7 +114,7 @@ class ForceAssembly:
     @ti.func
     def init_force(self, i):
         """Start sphere i's force buffer with the flat-wall force (the first term of its sum)."""
-        vy = self.predicted_velocity(i)[1]
+        vy = self.dashpot_velocity(i)[1]
         self.frc[i] = ti.Vector([0.0, self.flat_wall_force(self.x[i][1], vy), 0.0], dt=self.dtype)
 
     @ti.func
@@ -131,7 +143,7 @@ class ForceAssembly:
             if delta > self.max_overlap:
                 self.fail(ERR_OVERLAP, i, delta)
             gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
-            vn = self.relative_velocity(self.predicted_velocity(i), self.predicted_velocity(j),
+            vn = self.relative_velocity(self.dashpot_velocity(i), self.dashpot_velocity(j),
                                         xi, xj).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
             if j >= self.n_flow:  # a wall sphere: its wall takes -f (time-summed for stresses)

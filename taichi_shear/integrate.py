@@ -59,7 +59,7 @@ class Integrator:
         self.v[i] = v
         self.x[i] = x
         self.check_sphere(i, x, v.norm_sqr())
-        fw = self.flat_wall_forces(x[1], v[1] + self.half_dt * a[1])
+        fw = self.flat_wall_forces(x[1], self.dashpot_vy(v[1], a[1]))
         self.flat_wall_reaction(t, fw[0], fw[1])
         f_start = ti.Vector([0.0, fw[0] + fw[1], 0.0], dt=self.dtype)
         if any_differ(f_start, self.frc[i]):

@@ -209,6 +209,9 @@ class ContactParams:
                     doc="restitution of a pair of flowing spheres")
     e_wall: float | None = spec(None, float, lo=0.0, hi=1.0, lo_open=True, optional=True,
                                 doc="restitution against walls (default: same gamma_n as pairs)")
+    dashpot: str = spec("predicted", str, choices=U.DASHPOT_VELOCITIES,
+                        doc="velocity the dashpot reads: v(t + dt) predicted from the half step, "
+                            "or the half-step v(t + dt/2) as LAMMPS does")
 
     def damping(self) -> tuple[float, float]:
         """(gamma_pp, gamma_wall) in rho_p d^2 V."""

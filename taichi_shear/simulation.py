@@ -121,7 +121,7 @@ class Simulation:
         g_pp, g_w = self.params.contact.damping()
         return E.Engine(self.scene, self.params.contact.kn, g_pp, g_w, self.dt, self.params.run.skin,
                         self.params.run.max_overlap, backend.dtype(self.params.run.precision),
-                        self.mode, row_cap, self.team)
+                        self.mode, row_cap, self.team, self.params.contact.dashpot)
 
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""

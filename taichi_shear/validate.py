@@ -28,17 +28,17 @@ def total_energy(sim) -> tuple[float, float]:
 
 def collisions(partner: str, e: float, e_wall: float | None = None, speed: float = 1.0,
                copies: int = 12, steps_per_contact: float = 30.0, precision: str = "f64",
-               max_steps: int = 100_000):
+               max_steps: int = 100_000, dashpot: str = "predicted"):
     """Run ``copies`` head-on binary collisions side by side, their onsets of contact spread
     evenly over one time step, one step per launch.
 
     Returns (restitution (copies,), contact time (copies,) in d/V, the Simulation).  The
     restitution is the ratio of the normal relative velocities after and before; the contact time
-    counts the steps with a positive overlap.
+    counts the steps with a positive overlap; ``dashpot``: contact.dashpot.
     """
     p = Params.from_dict({
         "scene": {"kind": "binary", "partner": partner, "speed": speed, "copies": copies},
-        "contact": {"e": e, "e_wall": e_wall},
+        "contact": {"e": e, "e_wall": e_wall, "dashpot": dashpot},
         "run": {"progress": False, "steps_per_contact": steps_per_contact,
                 "precision": precision},
     })
