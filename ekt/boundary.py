@@ -1,11 +1,11 @@
-"""Boundary conditions at a bumpy wall (Vescovi et al. 2014, Eqs. 12-14 and 26; PHYSICS.md).
+"""Boundary conditions at a bumpy wall (Vescovi et al. 2014, Eqs. 12-14 and 26; docs/physics.md).
 
 Each condition gives the slip velocity u_w (relative to the wall) and the fluctuating-energy flux
 Q_w into the flow, from the wall values of volume fraction nu0 and temperature T0 and the
 (constant) shear stress s and pressure p:
 
 * ``"richman"``: Richman's slip, Eq. (12), u_w = sqrt(pi/2) h (s/p) T0^(1/2), with h of Eq. (13)
-  as read in PHYSICS.md, and his energy flux, Eq. (14);
+  as read in docs/physics.md, and his energy flux, Eq. (14);
 * ``"corrected"``: the paper's slip, Eq. (26) (no sqrt(pi/2)): u_w = h exp(a - b e) (s/p) T0^(1/2)
   with a = 7.3, b = 8.6 by default, and the flux of Eq. (14);
 * ``"neutral"``: u_w = Q_w = 0 (walls that neither supply nor take fluctuating energy).

@@ -1,5 +1,5 @@
 """Constitutive closures of Extended Kinetic Theory (Vescovi et al. 2014, Table I and Eqs. 6-7,
-16-19), with the corrections of ../shared/PHYSICS.md.  Pure NumPy; every function is vectorised
+16-19), with the corrections of docs/physics.md.  Pure NumPy; every function is vectorised
 over arrays of volume fraction ``nu``; ``e`` is the coefficient of restitution.
 
 Radial distribution functions at contact (``kind``):
@@ -110,14 +110,14 @@ def table1(nu, e: float, kind: str = "paper") -> dict:
 
 
 def g0_freeze(kind: str = "paper") -> float:
-    """g0 at the freezing point 0.49 (g_{0,f} of Eq. 7: PHYSICS.md takes it from Eq. 18)."""
+    """g0 at the freezing point 0.49 (g_{0,f} of Eq. 7: docs/physics.md takes it from Eq. 18)."""
     return float(radial_distribution(NU_FREEZE, kind)[0])
 
 
 def l_star(nu, e: float, kind: str = "paper"):
     """L* of Eq. (7): (f2/f3)^(1/2) [2 (1 - e)/15 (g0 - g0_f) + 1]^(3/2).
 
-    g0_f is g0 of Eq. (18) at 0.49 whatever ``kind`` (PHYSICS.md).  For e = 1, f3 = 0 and L* is
+    g0_f is g0 of Eq. (18) at 0.49 whatever ``kind`` (docs/physics.md).  For e = 1, f3 = 0 and L* is
     infinite: the correlation length then plays no role (no dissipation).
     """
     t = table1(nu, e, kind)

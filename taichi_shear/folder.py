@@ -72,8 +72,33 @@ class RunFolder:
         return t[0] if t else None
 
     def series(self) -> dict | None:
+        """The time series: timeseries.npz, or while the run goes on its last checkpoint's."""
         t = self.table("timeseries")
-        return t[0] if t else None
+        return t[0] if t else self._from_checkpoint("m_series_")
+
+    def history(self) -> dict | None:
+        """The profile history (observers.Measurements.history_arrays: per-window rows of the
+        slice profiles, slips and core volume fraction, ``y`` the slice centres): history.npz,
+        or while the run goes on its last checkpoint's; None where the run kept none."""
+        t = self.table("history")
+        if t:
+            return t[0]
+        h = self._from_checkpoint("m_history_", skip=("window_sum", "window_count"))
+        if not h or len(h.get("step", ())) == 0:
+            return None
+        run, scene = self.params["run"], self.params["scene"]
+        edges = np.linspace(0.0, float(scene["h"]), int(run["slices"]) + 1)
+        h["y"] = 0.5 * (edges[1:] + edges[:-1])
+        return h
+
+    def _from_checkpoint(self, prefix: str, skip: tuple = ()) -> dict | None:
+        path = self.file("checkpoint.npz")
+        if not os.path.exists(path):
+            return None
+        state, _ = io.read_state(path)
+        out = {k[len(prefix):]: v for k, v in state.items()
+               if k.startswith(prefix) and k[len(prefix):] not in skip}
+        return out or None
 
     def final_state(self) -> tuple[dict, dict]:
         """(arrays, meta) of final_state.npz (io.StateFileError if absent or unreadable)."""

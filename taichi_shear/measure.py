@@ -1,4 +1,4 @@
-"""Read-only measurements on NumPy snapshots (PHYSICS.md, "Measured fields").
+"""Read-only measurements on NumPy snapshots (docs/physics.md, "Measured fields").
 
 They work the same on a live run (the driver hands them snapshots) and on saved states.  Units:
 d = 1, rho_p = 1, V = 1; a sphere has volume pi/6 and mass pi/6.
@@ -174,7 +174,7 @@ def local_mean_velocity(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 2
 
 def mean_temperature(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20) -> float:
     """Space-averaged granular temperature (V^2): the mean over flowing spheres of
-    |v_i - u(y_i)|^2 / 3, u the mean velocity of the slice holding the centre (PHYSICS.md's
+    |v_i - u(y_i)|^2 / 3, u the mean velocity of the slice holding the centre (docs/physics.md's
     reading of the paper's garbled formula).  For a box pass h = its height."""
     if len(x) == 0:
         return 0.0

@@ -1,4 +1,4 @@
-"""Measurements attached to a run (read-only observers, PHYSICS.md "Measured fields").
+"""Measurements attached to a run (read-only observers, docs/physics.md, "Measured fields").
 
 :class:`Measurements` is called every ``series_every`` steps.  Each call appends to the time series
 (space-averaged temperature, the wall stresses averaged over the interval, the trapped-sphere

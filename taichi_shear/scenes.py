@@ -334,7 +334,7 @@ def shear_cell(
     flat_walls: bool = True,
     placement: str = "random",
 ) -> Scene:
-    """The paper's plane shear cell (PHYSICS.md): bumpy walls with tops at y = 0 and y = H, flat walls
+    """The paper's plane shear cell (docs/physics.md): bumpy walls with tops at y = 0 and y = H, flat walls
     at y = -1 and y = H + 1, flowing spheres placed between y = 0.5 and H - 0.5 (at random or on
     a jittered lattice, see the module doc; either may let a sphere sink into the gaps between
     wall spheres, never into one or below a flat wall)."""

@@ -1,6 +1,6 @@
 """Bumpy-wall geometry (NumPy only): wall-sphere lattices and the volume flowing spheres can reach.
 
-Coordinates follow ../shared/PHYSICS.md: x is the flow direction (periodic, length Lx), z the
+Coordinates follow docs/physics.md: x is the flow direction (periodic, length Lx), z the
 spanwise direction (periodic, length Lz), y the shear direction.  Wall spheres have diameter 1; the
 bottom layer has centres at y = -0.5 (so their tops are at y = 0) and the top layer at y = H + 0.5.
 

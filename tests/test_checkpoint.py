@@ -55,7 +55,12 @@ def test_sigterm_writes_a_checkpoint_and_the_run_resumes(tmp_path):
            "--lz", "6", "--h", "8", "--steps", "100000000", "--checkpoint_every", "0",
            "--out", str(out), "--progress", "false"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(10.0)  # compile and run a while
+    # the run is stepping once its live status is written (after set-up and compilation, which
+    # take from seconds to a minute depending on the machine's load)
+    deadline = time.time() + 180
+    while not (out / "live.json").exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(1.0)
     assert proc.poll() is None
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)

@@ -7,7 +7,7 @@ loads them.  ``--quick`` uses examples/paper/sweep_quick.toml instead: the same 
 small cell for a few d/V, which checks the pipeline in a minute but is far from the paper's
 steady state.
 
-Units: lengths in d, velocities in V, T in V^2, stresses in rho_p V^2 (PHYSICS.md).
+Units: lengths in d, velocities in V, T in V^2, stresses in rho_p V^2 (docs/physics.md).
 """
 
 from __future__ import annotations

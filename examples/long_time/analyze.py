@@ -1,0 +1,194 @@
+"""The long-time state of a shear-cell run from its profile history (issue 12, items 3-5):
+where the dense layers sit and whether they move or merge, whether the slip, the core and T
+still drift, and the momentum balance that ties the slices' shear stress to the walls'.
+
+    python examples/long_time/analyze.py results/long_time/psi5_e0.50 [more run folders]
+        [--out results/long_time/figures]
+
+A run still going is read from its last checkpoint.  Per run it writes <out>/<name>_layers.png
+(the volume-fraction kymograph with the dense layers marked, u(y, t), slip, core and T against
+time) and <out>/<name>.json with:
+
+* ``layers``: per stretch of 10 % of the run, the number of dense layers and their mean heights.
+  A dense layer is a local maximum of the 3-slice running mean of nu, away from the two outer
+  slices at each wall, at least LAYER_PROMINENCE above the lowest nu between it and the next
+  maximum (so one broad core counts once);
+* ``drifts``: the change of each wall's slip, the core volume fraction and T between the two
+  halves of the run's last half (the steady criterion's test);
+* ``momentum``: the momentum balance of the spheres below mid-gap, d/dt sum(rho nu u dy) =
+  s(H/2) - s_bottom: the left side from the history's nu and u (a straight-line fit over the
+  last half), the right side from the slices' shear stress at mid-gap and the bottom wall's
+  (their means over the same rows).  In a steady flow both vanish; a flow still reorganising
+  carries a mid-gap stress above the wall's exactly as fast as the lower half gains momentum.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+import numpy as np
+
+from taichi_shear.folder import RunFolder
+
+LAYER_PROMINENCE = 0.015
+"""How far (volume fraction) a dense layer's peak must rise above the dip that separates it
+from the next one: above the noise of a 2.5 d/V row (about 0.005 in the core) and well below
+the 0.05-0.1 contrast of the two layers seen at e = 0.5."""
+
+EDGE_SLICES = 2
+"""Slices at each wall left out of the layer search (the wall's own layering)."""
+
+
+def dense_layers(nu: np.ndarray, y: np.ndarray) -> list[float]:
+    """Heights (d) of the dense layers of one profile (see the module doc)."""
+    smooth = np.convolve(nu, np.ones(3) / 3.0, mode="same")
+    lo, hi = EDGE_SLICES, len(nu) - EDGE_SLICES
+    peaks = [k for k in range(lo, hi)
+             if smooth[k] >= smooth[max(k - 1, lo)] and smooth[k] >= smooth[min(k + 1, hi - 1)]
+             and (k == lo or smooth[k] > smooth[k - 1])]
+    kept: list[int] = []
+    for k in peaks:  # merge peaks whose separating dip is shallower than the prominence
+        if kept:
+            dip = smooth[kept[-1]:k + 1].min()
+            if min(smooth[kept[-1]], smooth[k]) - dip < LAYER_PROMINENCE:
+                if smooth[k] > smooth[kept[-1]]:
+                    kept[-1] = k
+                continue
+        kept.append(k)
+    return [float(y[k]) for k in kept]
+
+
+def layer_summary(h: dict, parts: int = 10) -> list[dict]:
+    """Per tenth of the run: its time span, the mean profile's dense layers."""
+    out = []
+    for rows in np.array_split(np.arange(len(h["step"])), parts):
+        if len(rows) == 0:
+            continue
+        nu = h["nu"][rows].mean(axis=0)
+        out.append({"t": [float(h["time"][rows[0]]), float(h["time"][rows[-1]])],
+                    "layers_y": dense_layers(nu, h["y"]),
+                    "nu_centre": float(nu[len(nu) // 2 - 1: len(nu) // 2 + 1].mean()),
+                    "nu_max": float(nu.max())})
+    return out
+
+
+def drifts(h: dict) -> dict:
+    """Second quarter against last quarter of the run (the halves of its last half)."""
+    n = len(h["step"])
+    a, b = np.arange(n // 2, 3 * n // 4), np.arange(3 * n // 4, n)
+    t_mean = h["T"].mean(axis=1)
+    out = {k: float(h[k][b].mean() - h[k][a].mean()) for k in ("slip_bottom", "slip_top",
+                                                               "nu_core")}
+    out["T_relative"] = float((t_mean[b].mean() - t_mean[a].mean()) / t_mean[a].mean())
+    out["t"] = [float(h["time"][a[0]]), float(h["time"][-1])]
+    return out
+
+
+def momentum_balance(h: dict, series: dict, gap: float) -> dict:
+    """Both sides of d/dt sum_{y < H/2}(rho nu u dy) = s(H/2) - s_bottom over the last half
+    (rho_p = 1, so the mass per volume is nu), with standard errors from 5 blocks."""
+    n = len(h["step"])
+    rows = np.arange(n // 2, n)
+    k = h["nu"].shape[1]
+    dy = gap / k
+    below = slice(0, k // 2)
+    mom = (h["nu"][:, below] * h["u"][:, below]).sum(axis=1) * dy
+    t = h["time"][rows]
+    slope, _ = np.polyfit(t, mom[rows], 1)
+    s_mid = h["s"][:, k // 2 - 1: k // 2 + 1].mean(axis=1)
+    # the bottom wall's stress over each row's window, from the series
+    s_wall = np.array([np.nanmean(series["s_bottom"][(series["step"] > h["step"][j] -
+                                                      (h["step"][1] - h["step"][0]))
+                                                     & (series["step"] <= h["step"][j])])
+                       for j in rows])
+    excess = s_mid[rows] - s_wall
+    blocks = np.array_split(np.arange(len(rows)), 5)
+    slopes = [np.polyfit(t[b], mom[rows][b], 1)[0] for b in blocks if len(b) > 2]
+    return {"dM_dt": float(slope),
+            "dM_dt_err": float(np.std(slopes, ddof=1) / np.sqrt(len(slopes))),
+            "s_mid_minus_wall": float(excess.mean()),
+            "s_mid_minus_wall_err": float(np.std([excess[b].mean() for b in blocks], ddof=1)
+                                          / np.sqrt(len(blocks))),
+            "s_wall": float(s_wall.mean()), "s_mid": float(s_mid[rows].mean()),
+            "t": [float(t[0]), float(t[-1])]}
+
+
+def plot(path: str, name: str, h: dict, gap: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t, y = h["time"], h["y"]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.3))
+    dt = np.diff(t).mean()
+    dy = y[1] - y[0]
+    te = np.concatenate([[t[0] - dt], t])
+    ye = np.concatenate([y - dy / 2, [y[-1] + dy / 2]])
+    mesh = axes[0].pcolormesh(te, ye, h["nu"].T, cmap="viridis", shading="flat")
+    fig.colorbar(mesh, ax=axes[0], label=r"$\nu$")
+    for part in layer_summary(h, 20):
+        for yl in part["layers_y"]:
+            axes[0].plot(part["t"], [yl, yl], "w-", lw=2)
+    axes[0].set(xlabel="t / (d/V)", ylabel="y / d", ylim=(0, gap),
+                title=f"{name}: volume fraction (white: dense layers)")
+    mesh = axes[1].pcolormesh(te, ye, h["u"].T, cmap="coolwarm", shading="flat")
+    fig.colorbar(mesh, ax=axes[1], label="u / V")
+    axes[1].set(xlabel="t / (d/V)", ylabel="y / d", ylim=(0, gap), title="u (y, t)")
+    ax = axes[2]
+    ax.plot(t, h["slip_bottom"], label="slip, bottom (V)")
+    ax.plot(t, h["slip_top"], label="slip, top (V)")
+    ax.plot(t, h["nu_core"], label=r"core $\nu$")
+    tw = ax.twinx()
+    tw.semilogy(t, h["T"].mean(axis=1), "k:", label="T (right)")
+    tw.set_ylabel(r"slice-mean T / V$^2$")
+    ax.set(xlabel="t / (d/V)", title="slip, core and T")
+    ax.legend(fontsize=8, loc="center right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def analyze(folder: str, out: str) -> dict:
+    f = RunFolder(folder)
+    h, series = f.history(), f.series()
+    if h is None or len(h["step"]) < 8:
+        raise SystemExit(f"{folder}: no profile history (run.history_window = 0?) or too short")
+    gap = float(f.params["scene"]["h"])
+    name = os.path.basename(os.path.normpath(folder))
+    res = {"run": folder, "state": f.state, "t_end": float(h["time"][-1]),
+           "step_end": int(h["step"][-1]), "layers": layer_summary(h), "drifts": drifts(h),
+           "momentum": momentum_balance(h, series, gap)}
+    os.makedirs(out, exist_ok=True)
+    plot(os.path.join(out, f"{name}_layers.png"), name, h, gap)
+    with open(os.path.join(out, f"{name}.json"), "w") as fh:
+        json.dump(res, fh, indent=1)
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+")
+    ap.add_argument("--out", default="results/long_time/figures")
+    args = ap.parse_args(argv)
+    for folder in args.runs:
+        r = analyze(folder, args.out)
+        m, d = r["momentum"], r["drifts"]
+        print(f"{folder} ({r['state']}, t = {r['t_end']:.0f} d/V):")
+        for part in r["layers"][-3:]:
+            ys = ", ".join(f"{v:.1f}" for v in part["layers_y"])
+            print(f"  t = {part['t'][0]:.0f}-{part['t'][1]:.0f}: {len(part['layers_y'])} dense "
+                  f"layer(s) at y = {ys}; nu max {part['nu_max']:.3f}, centre "
+                  f"{part['nu_centre']:.3f}")
+        print(f"  drift over t = {d['t'][0]:.0f}-{d['t'][1]:.0f}: slip {d['slip_bottom']:+.3f} / "
+              f"{d['slip_top']:+.3f} V, core nu {d['nu_core']:+.4f}, T {d['T_relative']:+.1%}")
+        print(f"  momentum below H/2: dM/dt = {m['dM_dt']:.2e} +- {m['dM_dt_err']:.1e}; "
+              f"s(H/2) - s_wall = {m['s_mid_minus_wall']:.2e} +- {m['s_mid_minus_wall_err']:.1e}"
+              f" (s_wall {m['s_wall']:.2e})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
