@@ -1,0 +1,83 @@
+"""The dashpot's velocity on the paper's cell (issue 12, item 6): the runs of
+examples/dashpot/sweep.toml, "predicted" (the default) against "half_step" (LAMMPS's choice),
+seed by seed.
+
+    python examples/dashpot/compare.py [--results results/dashpot]
+
+Per variant: the mean over seeds of the averaged T, wall p, s/p and slip with the seeds'
+standard error, and the per-seed differences (half_step - predicted) with their mean and
+standard error (the same seed starts both variants from the same state, so the pairs share
+their early transient); and the step rate each variant ran at (its summary's timings).
+Writes <results>/dashpot.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+
+import numpy as np
+
+from taichi_shear.folder import RunFolder
+
+VARIANTS = ("predicted", "half_step")
+KEYS = ("T", "p", "s/p", "slip")
+
+
+def numbers(folder: str) -> dict | None:
+    f = RunFolder(folder)
+    if not f.summary:
+        return None
+    m = f.summary["measurements"]
+    p = 0.5 * (m["p_bottom"] + m["p_top"])
+    return {"T": m["T"], "p": p, "s/p": 0.5 * (m["s_bottom"] + m["s_top"]) / p,
+            "slip": 0.5 * (m["slip_bottom"] + m["slip_top"]),
+            "steps_per_s": f.summary["timings"]["steps_per_s"]}
+
+
+def mean_err(vals) -> tuple[float, float]:
+    a = np.asarray(vals, float)
+    return float(a.mean()), (float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1
+                             else float("nan"))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", default="results/dashpot")
+    args = ap.parse_args(argv)
+    runs = {v: {} for v in VARIANTS}
+    for name in sorted(os.listdir(args.results)):
+        for v in VARIANTS:
+            if name.startswith(v + "_s"):
+                got = numbers(os.path.join(args.results, name))
+                if got:
+                    runs[v][name[len(v) + 2:]] = got
+    seeds = sorted(set(runs["predicted"]) & set(runs["half_step"]))
+    if not seeds:
+        raise SystemExit(f"no seed with both variants finished in {args.results}")
+    rows = []
+    print(f"seeds: {', '.join(seeds)}")
+    print("| quantity | predicted | half_step | half_step - predicted (paired) | relative |")
+    print("|---|---|---|---|---|")
+    for k in KEYS + ("steps_per_s",):
+        a = [runs["predicted"][s][k] for s in seeds]
+        b = [runs["half_step"][s][k] for s in seeds]
+        ma, ea = mean_err(a)
+        mb, eb = mean_err(b)
+        md, ed = mean_err(np.subtract(b, a))
+        rows.append({"quantity": k, "predicted": ma, "predicted_err": ea, "half_step": mb,
+                     "half_step_err": eb, "difference": md, "difference_err": ed,
+                     "relative": md / ma, "relative_err": ed / abs(ma), "seeds": len(seeds)})
+        print(f"| {k} | {ma:.5g} +- {ea:.2g} | {mb:.5g} +- {eb:.2g} | {md:+.3g} +- {ed:.2g} | "
+              f"{md / ma:+.2%} +- {ed / abs(ma):.2%} |")
+    with open(os.path.join(args.results, "dashpot.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

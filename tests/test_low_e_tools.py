@@ -1,0 +1,59 @@
+"""The analysis behind docs/reproduction.md's low-e sections (examples/long_time/analyze.py):
+the dense-layer finder counts one broad core once, two separated layers twice and ignores
+bumps below its prominence; the momentum balance's two sides agree on a history built to obey
+it and vanish on a steady one."""
+
+import importlib.util
+import os
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def load(path):
+    spec = importlib.util.spec_from_file_location(os.path.basename(path)[:-3], path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+AN = load(os.path.join(HERE, "..", "examples", "long_time", "analyze.py"))
+Y = (np.arange(20) + 0.5) * 0.9
+
+
+def test_dense_layers():
+    core = 0.45 + 0.08 * np.exp(-((Y - 9.0) / 3.0) ** 2)
+    assert AN.dense_layers(core, Y) == [float(Y[9])]
+    two = 0.44 + 0.08 * (np.exp(-((Y - 3.0) / 1.2) ** 2) + np.exp(-((Y - 15.0) / 1.2) ** 2))
+    got = AN.dense_layers(two, Y)
+    assert len(got) == 2 and abs(got[0] - 3.0) < 1.0 and abs(got[1] - 15.0) < 1.0
+    # bumps of 0.005 on a broad core (a row's noise) do not make more layers
+    bumpy = core + 0.005 * np.cos(np.arange(20) * np.pi)
+    assert len(AN.dense_layers(bumpy, Y)) == 1
+
+
+def history(rate, rows=60, k=20, gap=18.0):
+    """A history whose lower half gains momentum at ``rate`` per unit time while the mid-gap
+    stress exceeds the bottom wall's by ``rate``: the balance holds exactly."""
+    t = np.arange(1, rows + 1) * 2.5
+    step = np.arange(1, rows + 1) * 20000
+    nu = np.full((rows, k), 0.5)
+    dy = gap / k
+    u = np.tile(np.linspace(0.05, 0.95, k), (rows, 1))
+    # raise the lower half's u uniformly so that sum(nu u dy) grows at ``rate``
+    u[:, : k // 2] += (rate * t / (0.5 * dy * (k // 2)))[:, None]
+    s = np.full((rows, k), 1e-3 + rate)
+    h = {"step": step, "time": t, "nu": nu, "u": u, "s": s, "T": np.full((rows, k), 1e-3),
+         "slip_bottom": np.zeros(rows), "slip_top": np.zeros(rows), "nu_core": np.zeros(rows),
+         "y": (np.arange(k) + 0.5) * dy}
+    series_step = np.arange(1, rows * 20 + 1) * 1000
+    series = {"step": series_step, "s_bottom": np.full(len(series_step), 1e-3)}
+    return h, series
+
+
+def test_momentum_balance_sides_agree():
+    for rate in (0.0, 2e-4):
+        h, series = history(rate)
+        m = AN.momentum_balance(h, series, 18.0)
+        assert abs(m["dM_dt"] - rate) < 1e-12 and abs(m["s_mid_minus_wall"] - rate) < 1e-12
