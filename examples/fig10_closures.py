@@ -2,12 +2,15 @@
 against f1 and f2 of Table I (kinetic theory), at e = 0.7 and psi = pi/5.
 
 The pressure p and shear stress s are the wall values (constant across the gap in a steady
-plane shear); T, nu and u' are the slice profiles.
+plane shear); T, nu and u' are the slice profiles.  The shear stress of each slice (its own
+kinetic + contact stress) is drawn beside it: in a flow that is still reorganising it differs
+from the walls' (docs/reproduction.md, "Stress estimators"), and the figure shows by how much.
 
     python examples/fig10_closures.py --quick          # a small cell, a short run
     python examples/fig10_closures.py --run RUN_DIR    # an existing run's profile.npz
 
-Writes <out>/fig10.png and <out>/fig10.csv (nu, p/T, s/(T^1/2 u'), f1, f2).
+Writes <out>/fig10.png and <out>/fig10.csv (nu, p/T, s/(T^1/2 u') with the wall s and with
+the slice s, f1, f2).
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from ekt import table1
 
 
 def measured(run_dir: str):
-    """(nu, p/T, s/(T^1/2 u'), e) per slice of a finished run."""
+    """(nu, p/T, s/(T^1/2 u') with the walls' s, the same with each slice's s, e) per slice
+    of a finished run."""
     from taichi_shear.folder import RunFolder
 
     prof, meta = RunFolder(run_dir).table("profile")
@@ -30,7 +34,8 @@ def measured(run_dir: str):
     p = 0.5 * (m["p_bottom"] + m["p_top"])
     s = 0.5 * (m["s_bottom"] + m["s_top"])
     T, du = prof["T"], prof["du"]
-    return prof["nu"], p / T, s / (np.sqrt(T) * du), meta["params"]["contact"]["e"]
+    return (prof["nu"], p / T, s / (np.sqrt(T) * du), prof["s"] / (np.sqrt(T) * du),
+            meta["params"]["contact"]["e"])
 
 
 def quick_run(out: str) -> str:
@@ -61,10 +66,11 @@ def main(argv=None) -> int:
     if args.run is None and not args.quick:
         ap.error("give --run RUN_DIR (a steady run of the paper's cell at e = 0.7) or --quick")
     run_dir = args.run or quick_run(out)
-    nu, pT, sT, e = measured(run_dir)
+    nu, pT, sT, sT_slice, e = measured(run_dir)
     t = table1(nu, e)
-    np.savetxt(os.path.join(out, "fig10.csv"), np.column_stack([nu, pT, sT, t["f1"], t["f2"]]),
-               delimiter=",", header="nu,p_over_T,s_over_sqrtT_du,f1,f2", comments="")
+    np.savetxt(os.path.join(out, "fig10.csv"),
+               np.column_stack([nu, pT, sT, sT_slice, t["f1"], t["f2"]]), delimiter=",",
+               header="nu,p_over_T,s_over_sqrtT_du,s_slice_over_sqrtT_du,f1,f2", comments="")
     grid = np.linspace(0.05, 0.6, 200)
     tg = table1(grid, e)
     import matplotlib
@@ -77,7 +83,8 @@ def main(argv=None) -> int:
     axes[0].semilogy(nu, pT, "s", label="DEM, bounded shear")
     axes[0].set(xlabel=r"$\nu$", ylabel="p / T")
     axes[1].semilogy(grid, tg["f2"], "-", label="$f_2$ (Table I)")
-    axes[1].semilogy(nu, sT, "s", label="DEM, bounded shear")
+    axes[1].semilogy(nu, sT, "s", label="DEM, bounded shear (the walls' s)")
+    axes[1].semilogy(nu, sT_slice, "^", mfc="none", label="DEM, each slice's own s")
     axes[1].set(xlabel=r"$\nu$", ylabel=r"s / (T$^{1/2}$ u')")
     for a in axes:
         a.legend(fontsize=8)
@@ -86,7 +93,14 @@ def main(argv=None) -> int:
     fig.savefig(os.path.join(out, "fig10.png"), dpi=110)
     ratio = pT / t["f1"]
     print(f"p/T over f1 across the slices: median {np.median(ratio):.3f}, "
-          f"range {ratio.min():.3f}-{ratio.max():.3f}; written {out}/fig10.png")
+          f"range {ratio.min():.3f}-{ratio.max():.3f}")
+    dense = nu > 0.44
+    for label, vals in (("walls' s", sT), ("slices' s", sT_slice)):
+        r = vals / t["f2"]
+        print(f"s/(T^1/2 u') over f2 ({label}): dense slices (nu > 0.44) "
+              f"{r[dense].min():.2f}-{r[dense].max():.2f}, median {np.median(r[dense]):.2f}; "
+              f"the others {r[~dense].min():.2f}-{r[~dense].max():.2f}")
+    print(f"written {out}/fig10.png")
     return 0
 
 
