@@ -422,10 +422,16 @@ class Params:
                         f">= {3 * r_list:g} d")
             free_h = s.h - 1.0
             cap = scenes.lattice_capacity(s.lx, free_h, s.lz, False)
+            how = ""
+            if s.placement == "random":
+                random_cap = scenes.random_capacity(s.lx, s.h, s.lz)
+                if random_cap < cap:
+                    cap, how = random_cap, " placed at random (scene.placement = 'lattice' packs " \
+                        "more)"
             if s.n > cap:
                 raise ParameterError(
-                    f"scene.n = {s.n} is more than fit between the walls of this cell: allowed "
-                    f"[0, {cap}] for lx = {s.lx:g}, lz = {s.lz:g}, h = {s.h:g}")
+                    f"scene.n = {s.n} is more than fit between the walls of this cell{how}: "
+                    f"allowed [0, {cap}] for lx = {s.lx:g}, lz = {s.lz:g}, h = {s.h:g}")
         elif s.kind in ("box", "simple_shear"):
             side = self._check_box_side(r_list)
             if s.kind == "simple_shear":

@@ -211,27 +211,45 @@ def place_flowing(
     return p
 
 
-PUSH_MARGIN = 1e-3
-"""Separation (d) beyond contact that :func:`place_random` pushes overlapping pairs to, so that
-the push-off ends in a finite number of sweeps with every distance >= 1."""
+CLEARANCE = 0.01
+"""Least gap (d) :func:`place_random` leaves between two spheres (and a sphere and a wall
+sphere): pairs closer than 1 + 2 CLEARANCE are pushed to that distance until every distance is
+at least 1 + CLEARANCE, so that no two spheres start touching (a start with every sphere at
+contact would open with a burst of collisions)."""
+
+RANDOM_MAX_FRACTION = 0.58
+"""Largest volume fraction of the gap (n pi/6 over lx lz H) that :func:`place_random` takes
+on: below random close packing (0.64), with room for the push-off to converge (the paper's
+cell: 0.456).  Denser starts need the lattice."""
 
 PUSH_SWEEPS = 20_000
 """Most push-off sweeps :func:`place_random` makes before it gives up (a few hundred suffice
 at the paper's volume fraction)."""
 
 
+def random_capacity(lx: float, h: float, lz: float) -> int:
+    """Most spheres :func:`place_random` takes on in a cell lx x h x lz (h: the gap)."""
+    return int(RANDOM_MAX_FRACTION * lx * h * lz / SPHERE_VOLUME)
+
+
 def place_random(
     rng: np.random.Generator, n: int, lx: float, lz: float, y_draw: tuple[float, float],
     y_keep: tuple[float, float], obstacles: np.ndarray, box,
 ) -> np.ndarray:
-    """(n, 3) centres, periodic in x and z, at least 1 apart and 1 from every obstacle: drawn
-    uniformly in [0, lx) x y_draw x [0, lz), then pushed apart.  Each sweep finds the pairs
-    closer than 1 + PUSH_MARGIN (scipy's k-d tree) and moves both spheres of a pair half the
-    way to that separation along their line of centres (a sphere against an obstacle the whole
-    way), keeping centres within y_keep.  Raises ValueError if PUSH_SWEEPS sweeps leave an
+    """(n, 3) centres, periodic in x and z, at least 1 + CLEARANCE apart and from every
+    obstacle: drawn uniformly in [0, lx) x y_draw x [0, lz), then pushed apart.  Each sweep
+    finds the pairs closer than 1 + 2 CLEARANCE (scipy's k-d tree) and moves both spheres of a
+    pair half the way to that separation along their line of centres (a sphere against an
+    obstacle the whole way), keeping centres within y_keep.  Raises ValueError if PUSH_SWEEPS sweeps leave an
     overlap (n too large for the region)."""
     from scipy.spatial import cKDTree
 
+    gap = y_draw[1] - y_draw[0] + 1.0  # the drawing region is the gap less a radius a side
+    fraction = n * SPHERE_VOLUME / (lx * lz * gap)
+    if fraction > RANDOM_MAX_FRACTION:
+        raise ValueError(f"{n} spheres fill {fraction:.2f} of the gap, above the "
+                         f"{RANDOM_MAX_FRACTION} the random placement takes on: use "
+                         f"scene.placement = 'lattice' or fewer spheres")
     x = np.column_stack([rng.uniform(0.0, lx, n), rng.uniform(*y_draw, n),
                          rng.uniform(0.0, lz, n)])
     obstacles = np.zeros((0, 3)) if obstacles is None else obstacles
@@ -243,16 +261,16 @@ def place_random(
         allx = np.vstack([x, obstacles])
         folded = np.column_stack([allx[:, 0] % lx, allx[:, 1] - lo, allx[:, 2] % lz])
         tree = cKDTree(folded, boxsize=[lx, span, lz])
-        pairs = tree.query_pairs(1.0 + PUSH_MARGIN, output_type="ndarray")
+        pairs = tree.query_pairs(1.0 + 2.0 * CLEARANCE, output_type="ndarray")
         pairs = pairs[pairs[:, 0] < n]  # i < j: i is always a flowing sphere
         if len(pairs) == 0:
             break
         d = allx[pairs[:, 0]] - allx[pairs[:, 1]]
         d -= np.round(d / np.where(period > 0, period, 1.0)) * period  # x, z minimum image
         dist = np.linalg.norm(d, axis=1)
-        if dist.min() >= 1.0:
+        if dist.min() >= 1.0 + CLEARANCE:
             break
-        gap = (1.0 + PUSH_MARGIN - dist) / np.maximum(dist, 1e-12)
+        gap = (1.0 + 2.0 * CLEARANCE - dist) / np.maximum(dist, 1e-12)
         both = pairs[:, 1] < n
         share = np.where(both, 0.5, 1.0)[:, None]
         move = np.zeros_like(x)

@@ -78,9 +78,13 @@ def test_random_placement_is_disordered():
 
 
 def test_random_placement_refuses_a_region_too_full(monkeypatch):
-    monkeypatch.setattr(scenes, "PUSH_SWEEPS", 5)
+    # 1.16 of the drawing region: refused at once, naming the lattice
+    with pytest.raises(ValueError, match="placement = 'lattice'"):
+        scenes.shear_cell(160, math.pi / 5, lx=6.0, lz=4.0, h=4.0, seed=0)
+    # 0.44, within the bound (0.58), but given too few sweeps: refused after them
+    monkeypatch.setattr(scenes, "PUSH_SWEEPS", 2)
     with pytest.raises(ValueError, match="could not be pushed apart"):
-        scenes.shear_cell(800, math.pi / 5, lx=8.0, lz=6.0, h=6.0, seed=0)
+        scenes.shear_cell(200, math.pi / 5, lx=8.0, lz=6.0, h=6.0, seed=0)
 
 
 def test_seeded_placement_is_reproducible():

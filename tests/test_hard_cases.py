@@ -129,8 +129,10 @@ def test_long_run_momentum_balance():
     """Over more than 1e6 steps the flowing spheres' x-momentum changes only by what the walls
     give: dP = -dt (sum over steps of the force the flowing spheres exert on the walls), up to
     the half-step end terms of velocity Verlet and rounding."""
+    # a dense little cell (a crystal: only the lattice start packs it)
     sim = make_sim({"n": 120, "lx": 6.0, "lz": 4.0, "h": 4.0, "seed": 9, "init": "linear",
-                    "init_fluct": 0.1}, {"e": 0.9}, {"steps_per_launch": 20000})
+                    "init_fluct": 0.1, "placement": "lattice"}, {"e": 0.9},
+                   {"steps_per_launch": 20000})
     n = sim.scene.n_flow
     p0 = SPHERE_MASS * sim.engine.velocities()[:n].sum(axis=0)
     f0 = SPHERE_MASS * sim.engine.accelerations().sum(axis=0)

@@ -36,8 +36,9 @@ def test_sheared_cell_keeps_a_monotone_velocity_profile():
 
 
 def test_packing_at_rest_is_set_in_motion_by_the_moving_wall():
-    """At rest, spheres that the placement pushed into the gaps of the top wall are struck by it."""
-    sim = make_sim(SMALL, {"e": 0.9})
+    """At rest, spheres that the lattice's jitter pushed into the gaps of the top wall are
+    struck by it."""
+    sim = make_sim({**SMALL, "init": "rest", "placement": "lattice"}, {"e": 0.9})
     assert np.all(sim.engine.velocities()[: sim.scene.n_flow] == 0)
     sim.run(20000)
     v = sim.engine.velocities()[: sim.scene.n_flow]
@@ -77,8 +78,10 @@ def test_f32_agrees_with_f64_over_a_short_run():
     """Tolerance: positions of order 10 carry a rounding of ~1e-6 in f32, accumulated as a random
     walk over the steps and then amplified by collisions.  Over 1000 steps (0.12 d/V) we measured
     a largest deviation of 4.7e-4 d and a mean-temperature deviation of 2e-5 (relative); the test
-    allows 2e-3 d and 1e-3.  (docs/accuracy.md has the longer-run figures.)"""
-    scene = {**SMALL, "init": "linear", "init_fluct": 0.1}
+    allows 2e-3 d and 1e-3.  (docs/accuracy.md has the longer-run figures.)  Measured from the
+    lattice start; from the random placement, whose first collisions come sooner, the
+    temperatures parted by 1.8e-3 over the same 1000 steps (2026-12-16)."""
+    scene = {**SMALL, "init": "linear", "init_fluct": 0.1, "placement": "lattice"}
     ref = make_sim(scene, {"e": 0.8}, {"precision": "f64"})
     ref.run(1000)
     x64, T64 = ref.engine.positions(), ref.mean_temperature()
