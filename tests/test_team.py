@@ -17,9 +17,10 @@ from taichi_shear.simulation import Simulation
 
 threads, runtime_threads, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
 squeeze = len(sys.argv) > 4  # row capacity cut to the first build's need: later builds overflow
+# (from the lattice, whose rows are shortest at the start; the random placement's are longest)
 p = Params.from_dict({
     "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
-              "seed": 5},
+              "seed": 5, "placement": "lattice"},
     "contact": {"e": 0.7},
     "run": {"threads": threads, "progress": False, "steps": 3000}}).validate()
 _init = backend.init

@@ -13,7 +13,8 @@ at e = 0.92, compared with the default run's series over the same times).
 Per e and reading it prints and writes (<out>/wall_contact.csv): the mean T over the last 10 % of
 the run, the log-log slope of T between 1000-1500 and 2000-2450 d/V, the wall pressure and s/p,
 the slip, the core volume fraction (densest quarter of the slices), the slice temperature next
-to the walls over the centre's (are the walls hotter?), and the runs' lengths; and plots
+to the walls over the centre's (are the walls hotter?), and the runs' lengths (the profile
+numbers are each run's own last 10 %: at e = 0.92 the default run's is from 2400 d/V); and plots
 <out>/wall_contact_T.png (T against t, both readings) and <out>/wall_contact_profiles.png.
 """
 
@@ -76,9 +77,8 @@ def collect(ewall: str, default: str) -> tuple[list[dict], dict]:
         old = os.path.join(default, f"psi5_e{e:.2f}_long")
         if os.path.exists(os.path.join(old, "timeseries.npz")):
             so = RunFolder(old).series()
-            # the default run's own profile is from its end: same time only if as long
-            same = abs(float(RunFolder(old).summary["time"]) - t_end) < 0.02 * t_end
-            rows.append(row_of(e, "gamma", old if same else None, so, t_end))
+            # its profile numbers are from its own end (profile_t says when)
+            rows.append(row_of(e, "gamma", old, so, t_end))
         else:
             txt = os.path.join(default, "figures", f"T_e{e:g}.csv")
             if os.path.exists(txt):
@@ -148,8 +148,8 @@ def main(argv=None) -> int:
         for r in rows:
             w.writerow({k: r.get(k, "") for k in keys})
     print("| e | wall contact keeps | t (d/V) | T (last 10 %) | slope of T | p | s/p | slip | "
-          "core nu | T wall / T centre |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "core nu | T wall / T centre | profile at t (d/V) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
 
     def fmt(r, k, f):
         return f.format(r[k]) if k in r and r[k] == r[k] else "-"
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
               f"{r['t_end']:.0f} | {fmt(r, 'T', '{:.3e}')} | {fmt(r, 'slope_T', '{:+.2f}')} | "
               f"{fmt(r, 'p', '{:.3e}')} | {fmt(r, 's_over_p', '{:.3f}')} | "
               f"{fmt(r, 'slip', '{:.3f}')} | {fmt(r, 'nu_core', '{:.3f}')} | "
-              f"{fmt(r, 'T_wall_over_centre', '{:.2f}')} |")
+              f"{fmt(r, 'T_wall_over_centre', '{:.2f}')} | {fmt(r, 'profile_t', '{:.0f}')} |")
     plot(args.out, curves, args.ewall, args.default)
     return 0
 
