@@ -85,8 +85,9 @@ def test_many_spheres_crossing_periodic_boundaries_at_once():
 def test_nearly_jammed_layer_against_large_bumps():
     """psi = pi/3 at a high mean volume fraction: spheres get trapped in the wall gaps, touch the
     flat walls, and the run stays stable."""
+    # 0.63 of the gap: denser than the random placement takes on (scene.RANDOM_MAX_FRACTION)
     sim = make_sim({"n": 520, "lx": 9.0, "lz": 6.0, "h": 8.0, "psi": "pi/3", "seed": 3,
-                    "init": "linear", "init_fluct": 0.1}, {"e": 0.7})
+                    "init": "linear", "init_fluct": 0.1, "placement": "lattice"}, {"e": 0.7})
     assert sim.scene.mean_volume_fraction > 0.5
     sim.run(20000)
     y = sim.engine.positions()[:520, 1]
