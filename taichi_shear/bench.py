@@ -167,29 +167,37 @@ def measure_jit(args) -> dict:
     return out
 
 
-def measurement_cost(sim, steps: int, repeats: int) -> tuple[float, float]:
-    """Median steps/s with and without the default Measurements attached, runs interleaved."""
+def measurement_cost(sim, steps: int, repeats: int) -> dict:
+    """Median steps/s without measurements, with the default Measurements on the device (the
+    default) and with them through NumPy snapshots, runs interleaved: {"without", "device",
+    "numpy"}."""
     from .observers import Measurements
     from .params import RunParams
 
-    defaults = RunParams()
+    d = RunParams()
     bare = list(sim.observers)
-    Measurements(sim, defaults.slices, defaults.series_every, defaults.profile_every, 0)
-    return _interleaved_rates(sim, bare, list(sim.observers), steps, repeats)
+    sets = {"without": bare}
+    for label, device in (("device", True), ("numpy", False)):
+        sim.observers = list(bare)
+        Measurements(sim, d.slices, d.series_every, d.profile_every, 0,
+                     history_every=d.history_window * d.profile_every, device=device)
+        sets[label] = list(sim.observers)
+    sim.observers = bare
+    return _interleaved_rates(sim, sets, steps, repeats)
 
 
-def _interleaved_rates(sim, bare: list, extra: list, steps: int, repeats: int):
-    """Median steps/s with the observers ``extra`` and with ``bare``, runs alternated so both
-    see the same machine state; leaves ``bare`` attached."""
-    rates = {"with": [], "without": []}
+def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
+    """Median steps/s with each set of observers in ``sets`` (label: observer list), runs
+    alternated so all see the same machine state; leaves the first set attached."""
+    rates = {label: [] for label in sets}
     for _ in range(repeats):
-        for label, obs in (("without", bare), ("with", extra)):
+        for label, obs in sets.items():
             sim.observers = obs
             t0 = time.perf_counter()
             sim.run(steps)
             rates[label].append(steps / (time.perf_counter() - t0))
-    sim.observers = bare
-    return statistics.median(rates["with"]), statistics.median(rates["without"])
+    sim.observers = next(iter(sets.values()))
+    return {label: statistics.median(r) for label, r in rates.items()}
 
 
 def render_costs(sim, steps: int, repeats: int, out_dir: str) -> dict:
@@ -215,8 +223,9 @@ def render_costs(sim, steps: int, repeats: int, out_dir: str) -> dict:
     bare = list(sim.observers)
     live = LiveViewer(sim, out_dir, every)
     live(sim)  # compile the renderer outside the timing
-    out["with"], out["without"] = _interleaved_rates(sim, bare, list(sim.observers),
-                                                     max(steps, every), repeats)
+    r = _interleaved_rates(sim, {"without": bare, "with": list(sim.observers)},
+                           max(steps, every), repeats)
+    out["with"], out["without"] = r["with"], r["without"]
     live.close()
     out["every"] = every
     return out
@@ -291,6 +300,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="speed against error over dt, precision and skin (taichi_shear.accuracy)")
     ap.add_argument("--plot", default="docs/speed_vs_error.png",
                     help="with --accuracy: where to save the speed-error plot")
+    ap.add_argument("--device-check", action="store_true",
+                    help="the GPU path's check and scaling (taichi_shear.device_bench); "
+                         "implied by --arch other than cpu")
+    ap.add_argument("--sizes", default="3132,25000,200000,1000000",
+                    help="with --device-check: the N of the scaling table (comma-separated)")
+    ap.add_argument("--check-steps", type=int, default=10000,
+                    help="with --device-check: steps of the CPU/device agreement check")
+    ap.add_argument("--check-n", type=int, default=PAPER_N,
+                    help="with --device-check: flowing spheres of the agreement check's cell")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.jit_probe:
@@ -314,6 +332,12 @@ def main(argv: list[str] | None = None) -> int:
     mi = machine_info()
     print(f"machine: {mi['processor']}, {mi['cores']} cores, Python {mi['python']}, "
           f"{time.strftime('%Y-%m-%d %H:%M')}")
+    if args.device_check or args.arch != "cpu":
+        from .device_bench import report
+
+        sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+        return report(args.arch, args.check_steps, sizes, args.steps, args.repeats,
+                      args.threads, args.check_n)
     rss0, t_setup = rss_bytes(), time.perf_counter()
     sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin,
                                  args.n))
@@ -379,11 +403,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
               f"{jit['warm']:.2f} s")
     if not args.no_measure:
-        with_m, without = measurement_cost(sim, args.steps, args.repeats)
-        print(f"measurements at the default intervals (series every {RunParams().series_every}, "
-              f"profiles every {RunParams().profile_every} steps): {with_m:,.0f} against "
-              f"{without:,.0f} steps/s without, "
-              f"overhead {100 * (without / with_m - 1):.1f} % (medians, interleaved)")
+        mc = measurement_cost(sim, args.steps, args.repeats)
+        d = RunParams()
+        print(f"measurements at the default intervals (series every {d.series_every}, profiles "
+              f"every {d.profile_every} steps, history rows of {d.history_window}), "
+              f"{args.threads} thread(s): without {mc['without']:,.0f} steps/s; on the device "
+              f"{mc['device']:,.0f} (overhead {100 * (mc['without'] / mc['device'] - 1):.1f} %); "
+              f"through NumPy snapshots {mc['numpy']:,.0f} (overhead "
+              f"{100 * (mc['without'] / mc['numpy'] - 1):.1f} %) (medians, interleaved)")
     if not args.no_render:
         rc = render_costs(sim, args.steps, args.repeats, tempfile.mkdtemp(prefix="bench-live-"))
         print(f"render: 1280x720 frame of the cell, side view {rc['side']:.3f} s, oblique "

@@ -21,6 +21,13 @@ import numpy as np
 
 from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME  # noqa: F401,E402
 
+TEMPERATURE_SLICES = 20
+"""Slices (by centre) whose mean velocities the space-averaged temperature subtracts."""
+
+FLAT_SEGMENT = 1e-12
+"""A contact's branch vector with less y extent than this (d) goes wholly to the slab holding
+it (its share of each slab would be 0/0)."""
+
 
 def slice_edges(h: float, nslices: int) -> np.ndarray:
     """Edges (nslices + 1,) of equal slices across 0 <= y <= h."""
@@ -47,7 +54,7 @@ def _segment_fractions(y1: np.ndarray, y2: np.ndarray, edges: np.ndarray) -> np.
     inside = np.clip(np.minimum(hi, edges[None, 1:]) - np.maximum(lo, edges[None, :-1]), 0, None)
     length = (hi - lo)[:, 0]
     out = np.zeros_like(inside)
-    ok = length > 1e-12
+    ok = length > FLAT_SEGMENT
     out[ok] = inside[ok] / length[ok, None]
     flat = ~ok
     if np.any(flat):
@@ -163,7 +170,8 @@ def contact_list(x_all: np.ndarray, v_all: np.ndarray, n_flow: int, box, periodi
     return out + (gamma * vn * vn,) if dissipation else out
 
 
-def local_mean_velocity(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20):
+def local_mean_velocity(x: np.ndarray, v: np.ndarray, h: float,
+                        nslices: int = TEMPERATURE_SLICES):
     """(n, 3) mean velocity of the slice holding each sphere's centre (slices across 0..h;
     centres outside go to the end slices)."""
     k = np.clip(np.floor(x[:, 1] / h * nslices).astype(int), 0, nslices - 1)
@@ -172,7 +180,8 @@ def local_mean_velocity(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 2
     return mean_v[k]
 
 
-def mean_temperature(x: np.ndarray, v: np.ndarray, h: float, nslices: int = 20) -> float:
+def mean_temperature(x: np.ndarray, v: np.ndarray, h: float,
+                     nslices: int = TEMPERATURE_SLICES) -> float:
     """Space-averaged granular temperature (V^2): the mean over flowing spheres of
     |v_i - u(y_i)|^2 / 3, u the mean velocity of the slice holding the centre (docs/physics.md's
     reading of the paper's garbled formula).  For a box pass h = its height."""

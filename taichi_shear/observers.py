@@ -9,6 +9,12 @@ every ``history_every`` steps their mean over the window just ended becomes one 
 profile history (:meth:`history_arrays`: a kymograph of nu, u, T and the stresses; the slip and
 the core volume fraction of each window), which the steady criterion reads (:meth:`steady_step`).
 Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoints).
+
+On a live run the samples are taken on the device (:class:`taichi_shear.device_measure.
+DeviceSampler`: one launch per sample into a buffer there) and copied out only when something
+reads them (:meth:`sync`: the results, a checkpoint, the steady test, the live status); the
+NumPy estimators of :mod:`taichi_shear.measure` measure snapshots handed to :meth:`sample` (a
+saved run's, or a live one's with ``device=False``), and the two agree to rounding.
 """
 
 from __future__ import annotations
@@ -51,13 +57,15 @@ class Measurements:
     ContactParams).  nslices: slices across 0 <= y <= H; trap_depth: a sphere whose centre is
     below y = trap_depth (above H - trap_depth) counts as trapped at the bottom (top) wall;
     blocks: number of blocks of the block averages; history_every: steps between rows of the
-    profile history (0: none; a multiple of profile_every).  Prepare (here) / per sample
+    profile history (0: none; a multiple of profile_every); device: sample a live run on the
+    device (default) or through NumPy snapshots (False).  Prepare (here) / per sample
     (:meth:`sample`) / conclude (:meth:`results`); it only reads what it is given.
     """
 
     def __init__(self, sim, nslices: int = 20, series_every: int = 500,
                  profile_every: int = 2000, average_from: int = 0, trap_depth: float = 0.0,
-                 blocks: int = 10, *, history_every: int = 0, scene=None, contact=None):
+                 blocks: int = 10, *, history_every: int = 0, scene=None, contact=None,
+                 device: bool = True):
         if profile_every % series_every:
             raise ValueError(f"profile_every = {profile_every} must be a multiple of "
                              f"series_every = {series_every}")
@@ -78,20 +86,54 @@ class Measurements:
         # Eq. (27)'s reference: the mean of the 0 <= y <= H profile if no sphere sank below
         # y = 0 or rose above H (every sphere's whole volume inside the slices), N pi/6 / (H A)
         self.nu_untrapped = self.n_flow * SPHERE_VOLUME / (self.h * self.area)
-        self.series = {k: [] for k in SERIES}
-        self.profiles = {k: [] for k in PROFILE_FIELDS}
-        self.profile_steps: list[int] = []
+        self._series = {k: [] for k in SERIES}
+        self._profiles = {k: [] for k in PROFILE_FIELDS}
+        self._profile_steps: list[int] = []
         self.history_every = history_every
-        self.history = {k: [] for k in HISTORY_SCALARS + PROFILE_FIELDS}
+        self._history = {k: [] for k in HISTORY_SCALARS + PROFILE_FIELDS}
         self.window_sum = np.zeros((len(PROFILE_FIELDS), nslices))  # this history window's
         self.window_count = 0                                        # profile samples
         self.trap_since = np.full(self.n_flow, -1, dtype=np.int64)  # step a sphere got trapped
         self.trap_wall = np.zeros(self.n_flow, dtype=np.int64)
-        self.residence: list[tuple[int, int]] = []  # (wall, steps) of finished trappings
+        self.residence_count = 0  # finished trappings: how many, and their summed steps
+        self.residence_steps = 0
         self.wall_prev, self.wall_prev_steps = np.zeros((2, 3)), 0
+        self.dev = None  # the DeviceSampler of a live run
+        self.pending: list[tuple] = []  # its rows not copied out yet: (step, time, profile,
+        #                                 history, the engine's wall_steps0)
         if sim is not None:
+            if device:
+                self.dev = self._sampler(sim.engine)
             sim.attach(series_every, self)
             self.wall_prev, self.wall_prev_steps = sim.wall_impulse()  # the interval starts here
+
+    def _sampler(self, engine):
+        from .device_measure import DeviceSampler
+
+        return DeviceSampler(engine, self.h, self.lx, self.lz, self.nslices, self.trap_depth,
+                             self.kn, self.gamma_pp, self.gamma_wall)
+
+    # ------------------------------------------------------------------ what was measured
+    # (read through these, which copy out the device's rows first)
+    @property
+    def series(self) -> dict:
+        self.sync()
+        return self._series
+
+    @property
+    def profiles(self) -> dict:
+        self.sync()
+        return self._profiles
+
+    @property
+    def profile_steps(self) -> list:
+        self.sync()
+        return self._profile_steps
+
+    @property
+    def history(self) -> dict:
+        self.sync()
+        return self._history
 
     # ------------------------------------------------------------------ sampling
     def profile_due(self, step: int) -> bool:
@@ -104,46 +146,94 @@ class Measurements:
                                            and step % self.profile_every == 0)
 
     def __call__(self, sim) -> None:
-        self.sample(sim.snapshot(pairs=self.slices_due(sim.step), acc=False))
+        if self.dev is None:
+            self.sample(sim.snapshot(pairs=self.slices_due(sim.step), acc=False))
+            return
+        if self.dev.eng is not sim.engine:  # the run moved to a new engine (a regrown list)
+            self._rebind(sim.engine)
+        step = sim.step
+        slices = self.slices_due(step)
+        self.dev.sample(len(self.pending), step, slices)
+        self.pending.append((step, step * sim.dt, self.profile_due(step),
+                             slices and self.history_every > 0, sim.engine.wall_steps0))
+        if len(self.pending) == self.dev.capacity:
+            self.sync()
+
+    def _rebind(self, engine) -> None:
+        """Copy out the old engine's rows and carry the trapping state to a new sampler."""
+        self.sync()
+        old = self.dev.trapping()
+        self.dev = self._sampler(engine)
+        self.dev.load_trapping(old["trap_since"], old["trap_wall"], old["residence_count"],
+                               old["residence_steps"])
+
+    def sync(self) -> None:
+        """Copy the device's pending rows out and record them, in order (a no-op without)."""
+        if self.dev is None or not self.pending:
+            return
+        from .device_measure import PROFILE_ROWS, ROW_STEPS, ROW_T, ROW_TRAP_BOTTOM, ROW_TRAP_TOP, ROW_WALL
+
+        rows, pending = self.pending, []
+        self.pending = pending
+        series, profiles = self.dev.take(len(rows))
+        for r, (step, time, profile, history, steps0) in enumerate(rows):
+            vals = None
+            if profile or history:
+                vals = dict(zip(PROFILE_ROWS, profiles[r]))
+                vals["T"] = np.where(vals["nu"] > 0, vals["T"], np.nan)
+            row = series[r]
+            self._record(step, time, float(row[ROW_T]),
+                         row[ROW_WALL: ROW_WALL + 6].reshape(2, 3).copy(),
+                         int(row[ROW_STEPS]) - steps0, int(row[ROW_TRAP_BOTTOM]),
+                         int(row[ROW_TRAP_TOP]), vals, profile, history)
 
     def sample(self, snap: Snapshot) -> None:
         """Take one sample from a snapshot (of a live run or a saved one): the time series
         (the wall stresses from the change of the wall sums since the last sample; NaN where the
         snapshot has none) and, at profile steps from average_from on, the slice profiles."""
-        x_all, v_all = snap.x, snap.v
-        x, v = x_all[: self.n_flow], v_all[: self.n_flow]
+        x, v = snap.x[: self.n_flow], snap.v[: self.n_flow]
         step = snap.step
-        if snap.wall_sums is not None:
-            total = snap.wall_sums - self.wall_prev
-            nsteps = snap.wall_steps - self.wall_prev_steps
-            self.wall_prev, self.wall_prev_steps = snap.wall_sums, snap.wall_steps
+        status = M.trapped_mask(x[:, 1], self.h, self.trap_depth)
+        self._track_trapping(status, step)
+        slices = self.slices_due(step)
+        self._record(step, snap.time, M.mean_temperature(x, v, self.h), snap.wall_sums,
+                     snap.wall_steps, int(np.sum(status == 1)), int(np.sum(status == 2)),
+                     self._slice_values(snap) if slices else None, self.profile_due(step),
+                     slices and self.history_every > 0)
+
+    def _record(self, step: int, time: float, T: float, wall_sums, wall_steps,
+                trapped_bottom: int, trapped_top: int, vals: dict | None, profile: bool,
+                history: bool) -> None:
+        """Append one sample (from the device or a snapshot): its series row (the wall
+        stresses from the change of the wall sums since the last sample; NaN without sums) and,
+        where ``profile`` / ``history`` say, its slice fields ``vals`` to the profile samples
+        and the history window."""
+        if wall_sums is not None:
+            total = wall_sums - self.wall_prev
+            nsteps = wall_steps - self.wall_prev_steps
+            self.wall_prev, self.wall_prev_steps = wall_sums, wall_steps
             f = total / max(nsteps, 1) / self.area  # mean force per area on each wall
         else:
             f = np.full((2, 3), np.nan)
         # the flowing spheres push the bottom wall down and drag it along +x; the top oppositely
-        row = {"step": step, "time": snap.time, "T": M.mean_temperature(x, v, self.h),
-               "p_bottom": -f[0, 1], "p_top": f[1, 1], "s_bottom": f[0, 0], "s_top": -f[1, 0]}
-        status = M.trapped_mask(x[:, 1], self.h, self.trap_depth)
-        row["trapped_bottom"] = int(np.sum(status == 1))
-        row["trapped_top"] = int(np.sum(status == 2))
-        self._track_trapping(status, step)
+        row = {"step": step, "time": time, "T": T,
+               "p_bottom": -f[0, 1], "p_top": f[1, 1], "s_bottom": f[0, 0], "s_top": -f[1, 0],
+               "trapped_bottom": trapped_bottom, "trapped_top": trapped_top}
         for k in SERIES:
-            self.series[k].append(row[k])
-        if self.slices_due(step):
-            vals = self._slice_values(snap)
-            if self.profile_due(step):
-                for k in PROFILE_FIELDS:
-                    self.profiles[k].append(vals[k])
-                self.profile_steps.append(step)
-            if self.history_every:
-                self._add_to_history(vals, step, snap.time)
+            self._series[k].append(row[k])
+        if profile:
+            for k in PROFILE_FIELDS:
+                self._profiles[k].append(vals[k])
+            self._profile_steps.append(step)
+        if history:
+            self._add_to_history(vals, step, time)
 
     def _track_trapping(self, status: np.ndarray, step: int) -> None:
         was = self.trap_since >= 0
         now = status > 0
         left = was & (~now | (status != self.trap_wall))
-        for i in np.nonzero(left)[0]:
-            self.residence.append((int(self.trap_wall[i]), int(step - self.trap_since[i])))
+        self.residence_count += int(np.sum(left))
+        self.residence_steps += int(np.sum(step - self.trap_since[left]))
         self.trap_since[left] = -1
         entered = now & (self.trap_since < 0)
         self.trap_since[entered] = step
@@ -179,8 +269,8 @@ class Measurements:
             row["slip_bottom"] = row["slip_top"] = float("nan")
         row.update(step=step, time=time, samples=self.window_count,
                    nu_core=core_volume_fraction(row["nu"]))
-        for k in self.history:
-            self.history[k].append(row[k])
+        for k in self._history:
+            self._history[k].append(row[k])
         self.window_sum[:] = 0.0
         self.window_count = 0
 
@@ -277,11 +367,22 @@ class Measurements:
         if "trapped_bottom" in out:
             out["trapped_thickness_count"] = 0.5 * (out["trapped_bottom"]
                                                     + out["trapped_top"]) / self.area
-        res = np.array(self.residence, dtype=float).reshape(-1, 2)
-        out["residence_steps"] = {"finished": int(len(res)),
-                                  "mean": float(res[:, 1].mean()) if len(res) else float("nan"),
-                                  "ongoing": int(np.sum(self.trap_since >= 0))}
+        trap = self._trapping()
+        count = trap["residence_count"]
+        out["residence_steps"] = {"finished": count,
+                                  "mean": trap["residence_steps"] / count if count
+                                  else float("nan"),
+                                  "ongoing": int(np.sum(trap["trap_since"] >= 0))}
         return out
+
+    def _trapping(self) -> dict:
+        """trap_since, trap_wall (per flowing sphere), residence_count and residence_steps
+        (the finished trappings), from the device on a live run."""
+        if self.dev is not None:
+            return self.dev.trapping()
+        return {"trap_since": self.trap_since.copy(), "trap_wall": self.trap_wall.copy(),
+                "residence_count": self.residence_count,
+                "residence_steps": self.residence_steps}
 
     # ------------------------------------------------------------------ checkpoints
     def state(self) -> dict:
@@ -289,8 +390,10 @@ class Measurements:
         for k, v in self.profiles.items():
             st[f"profile_{k}"] = np.asarray(v).reshape(-1, self.nslices)
         st["profile_steps"] = np.asarray(self.profile_steps, dtype=np.int64)
-        st["trap_since"], st["trap_wall"] = self.trap_since.copy(), self.trap_wall.copy()
-        st["residence"] = np.asarray(self.residence, dtype=np.int64).reshape(-1, 2)
+        trap = self._trapping()
+        st["trap_since"], st["trap_wall"] = trap["trap_since"], trap["trap_wall"]
+        st["residence_count"] = np.asarray(trap["residence_count"], dtype=np.int64)
+        st["residence_steps"] = np.asarray(trap["residence_steps"], dtype=np.int64)
         st["wall_prev"] = np.asarray(self.wall_prev, dtype=np.float64)
         st["wall_prev_steps"] = np.asarray(self.wall_prev_steps, dtype=np.int64)
         for k in HISTORY_SCALARS:
@@ -302,17 +405,26 @@ class Measurements:
         return st
 
     def load_state(self, st: dict) -> None:
-        self.series = {k: list(st[f"series_{k}"]) for k in SERIES}
-        self.profiles = {k: list(st[f"profile_{k}"]) for k in PROFILE_FIELDS}
-        self.profile_steps = [int(s) for s in st["profile_steps"]]
+        self.pending = []
+        self._series = {k: list(st[f"series_{k}"]) for k in SERIES}
+        self._profiles = {k: list(st[f"profile_{k}"]) for k in PROFILE_FIELDS}
+        self._profile_steps = [int(s) for s in st["profile_steps"]]
         self.trap_since, self.trap_wall = st["trap_since"].copy(), st["trap_wall"].copy()
-        self.residence = [tuple(int(a) for a in r) for r in st["residence"]]
+        if "residence_count" in st:
+            self.residence_count = int(st["residence_count"])
+            self.residence_steps = int(st["residence_steps"])
+        else:  # a checkpoint from before: the list of (wall, steps) of finished trappings
+            res = np.asarray(st["residence"], dtype=np.int64).reshape(-1, 2)
+            self.residence_count, self.residence_steps = len(res), int(res[:, 1].sum())
+        if self.dev is not None:
+            self.dev.load_trapping(self.trap_since, self.trap_wall, self.residence_count,
+                                   self.residence_steps)
         if "wall_prev" in st:
             self.wall_prev = np.asarray(st["wall_prev"], dtype=np.float64)
             self.wall_prev_steps = int(st["wall_prev_steps"])
         if "history_window_sum" in st:
-            self.history = {k: list(st[f"history_{k}"]) for k in self.history}
+            self._history = {k: list(st[f"history_{k}"]) for k in self._history}
             for k in ("step", "samples"):
-                self.history[k] = [int(a) for a in self.history[k]]
+                self._history[k] = [int(a) for a in self._history[k]]
             self.window_sum = np.array(st["history_window_sum"], dtype=float)
             self.window_count = int(st["history_window_count"])

@@ -303,9 +303,10 @@ def resume_params(folder: str) -> Params:
 
 
 CHECKPOINT_KEYS = ("x", "v", "acc", "step", "wall_force", "wall_steps", "n_flow", "wall_id")
-OPTIONAL_MEASUREMENT_KEYS = {"wall_prev", "wall_prev_steps"}
+OPTIONAL_MEASUREMENT_KEYS = {"wall_prev", "wall_prev_steps", "residence_count", "residence_steps"}
 """Measurement state a checkpoint may lack: one written before the wall sums became a running
-counter held wall sums since the last sample, which is what a reading of zero means.  (Keys
+counter held wall sums since the last sample, which is what a reading of zero means; one
+written before the residences were a count and a sum holds their list instead.  (Keys
 starting with ``history_`` are optional too: a checkpoint from before the profile history
 continues with an empty one.)"""
 

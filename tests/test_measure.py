@@ -168,9 +168,11 @@ def test_kd_tree_and_engine_list_give_the_same_contacts():
 
 def test_measurements_of_saved_snapshots_equal_the_live_ones_and_observers_only_read():
     """Prepare / sample / conclude over Snapshots: fed the snapshots a run handed its live
-    observer, an unattached Measurements gives the same series exactly and the same profiles
-    to rounding (its contacts come from a k-d tree, in another order).  And the run with its
-    observers attached ends where the bare run ends, bit for bit."""
+    observer (which measures on the device), an unattached Measurements gives the same wall
+    stresses and trapped counts exactly (the same wall sums, integer counts) and the same
+    temperatures and profiles to rounding (sums in another order; its contacts come from a
+    k-d tree).  And the run with its observers attached ends where the bare run ends, bit for
+    bit."""
     from conftest import make_params
 
     from taichi_shear.observers import Measurements
@@ -191,8 +193,9 @@ def test_measurements_of_saved_snapshots_equal_the_live_ones_and_observers_only_
         offline.sample(snap)
     a, b = live.results(), offline.results()
     assert a["samples"] == b["samples"] == 5  # steps 1000, 1500, ..., 3000
-    for k in ("T", "p_bottom", "s_top", "trapped_bottom"):
+    for k in ("p_bottom", "s_top", "trapped_bottom"):
         np.testing.assert_array_equal(a["series"][k], b["series"][k])
+    np.testing.assert_allclose(a["series"]["T"], b["series"]["T"], rtol=1e-12)
     for k in ("nu", "u", "T", "s", "sigma_yy"):
         np.testing.assert_allclose(a["profile"][k], b["profile"][k], rtol=1e-12, atol=1e-15)
     bare = Simulation(params())

@@ -1,0 +1,290 @@
+"""The shear cell's measurements taken on the device (issue 16, item 1).
+
+:class:`DeviceSampler` does, in Taichi kernels on the engine's own fields, what
+:class:`taichi_shear.observers.Measurements` does on NumPy snapshots: at a series sample the
+space-averaged temperature (its slices by centre, :data:`taichi_shear.measure.TEMPERATURE_SLICES`
+of them), the walls' summed forces, the trapped-sphere counts and the trapping residences; at a
+profile sample the slice fields of :func:`taichi_shear.measure.slice_fields` (exact sphere-slab
+volumes, the mass-weighted mean velocity, the temperature, the kinetic stress and the contact
+stress shared among the slices by its branch vector, the dashpot read with the step's
+velocities, as :func:`taichi_shear.measure.contact_list` does).  Each sample is one launch
+(two at a profile step) that writes one row of a buffer on the device; nothing is copied to the
+host until :meth:`take` (the observer calls it when it is read: a file, a checkpoint, the steady
+test), so a run with the measurements on costs little more than one without.
+
+Units: d = 1, rho_p = 1, V = 1.  Sums are in float64 whatever the engine's precision.  The
+formulas are those of :mod:`taichi_shear.measure` (the NumPy reference that reads saved
+states); tests/test_device_measure.py checks the two agree to rounding on the same states.
+Serial mode runs the loops on one thread (a parallel loop's launch costs more than the loop on
+this cell); parallel mode (the GPU) runs them in parallel with atomic sums.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from .measure import FLAT_SEGMENT, TEMPERATURE_SLICES
+from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME
+
+ROW_T, ROW_WALL, ROW_STEPS, ROW_TRAP_BOTTOM, ROW_TRAP_TOP = 0, 1, 7, 8, 9
+SERIES_WIDTH = 10
+"""A series row: T, the walls' summed forces (bottom x, y, z, top x, y, z), the engine's step
+counter, the trapped counts at the bottom and the top wall."""
+
+PROFILE_ROWS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy_contact",
+                "s_kinetic", "s_contact")
+"""The slice fields of a profile row, in order (observers.PROFILE_FIELDS)."""
+
+DEFAULT_CAPACITY = 64
+"""Rows a buffer holds before the observer copies them out (a few hundred kB at 20 slices)."""
+
+
+@ti.func
+def cap_volume(t):
+    """Volume of a sphere of radius RADIUS below the plane at height t above its centre (the
+    Taichi twin of measure._cap_volume)."""
+    s = ti.min(ti.max(t, -RADIUS), RADIUS)
+    return np.pi * (RADIUS * RADIUS * s - s * s * s / 3.0) + 2.0 * np.pi * RADIUS ** 3 / 3.0
+
+
+@ti.data_oriented
+class DeviceSampler:
+    """Series and slice samples of one engine's shear cell into device buffers (module doc).
+
+    engine: the running Engine; h, lx, lz: gap and periodic lengths (d); nslices: profile slices
+    across 0 <= y <= h; trap_depth (d): a centre below it (above h - trap_depth) is trapped at
+    the bottom (top) wall; kn, gamma_pp, gamma_wall: the contact law the stresses read;
+    capacity: rows per buffer."""
+
+    def __init__(self, engine, h: float, lx: float, lz: float, nslices: int, trap_depth: float,
+                 kn: float, gamma_pp: float, gamma_wall: float,
+                 capacity: int = DEFAULT_CAPACITY):
+        self.eng = engine
+        self.n_flow = engine.n_flow
+        self.serial = engine.mode == "serial"
+        self.h, self.ns, self.dh = float(h), int(nslices), float(h) / nslices
+        self.slab = lx * lz * self.dh
+        self.trap_depth = float(trap_depth)
+        self.kn, self.gamma_pp, self.gamma_wall = float(kn), float(gamma_pp), float(gamma_wall)
+        self.density = SPHERE_MASS / SPHERE_VOLUME
+        self.capacity = int(capacity)
+        n, ns, nt = max(1, self.n_flow), self.ns, TEMPERATURE_SLICES
+        f64 = ti.f64
+        self.series = ti.field(f64, (self.capacity, SERIES_WIDTH))
+        self.profile = ti.field(f64, (self.capacity, len(PROFILE_ROWS), ns))
+        # scratch: the temperature's slices by centre, the profile's slab sums
+        self.t_count = ti.field(f64, nt)
+        self.t_mom = ti.Vector.field(3, f64, nt)
+        self.t_sum = ti.field(f64, ())
+        self.w = ti.field(f64, ns)
+        self.wv = ti.Vector.field(3, f64, ns)
+        self.kin = ti.Matrix.field(3, 3, f64, ns)
+        self.con = ti.Matrix.field(3, 3, f64, ns)
+        # trapping: the step each sphere got trapped (-1: free), at which wall (1, 2); the
+        # finished trappings' count and summed length (steps)
+        self.trap_since = ti.field(ti.i64, n)
+        self.trap_wall = ti.field(ti.i32, n)
+        self.res_count = ti.field(ti.i64, ())
+        self.res_steps = ti.field(ti.i64, ())
+        self.trap_since.fill(-1)
+
+    # ------------------------------------------------------------------ helpers
+    @ti.func
+    def sphere(self, i):
+        """(x, v) of flowing sphere i in float64."""
+        return ti.cast(self.eng.x[i], ti.f64), ti.cast(self.eng.v[i], ti.f64)
+
+    @ti.func
+    def t_slice(self, y):
+        """The temperature slice (by centre) of height y; outside 0..h the end slices."""
+        k = ti.cast(ti.floor(y / self.h * TEMPERATURE_SLICES), ti.i32)
+        return ti.min(ti.max(k, 0), TEMPERATURE_SLICES - 1)
+
+    @ti.func
+    def slab_range(self, lo, hi):
+        """First and last profile slice that [lo, hi] can reach (empty when k0 > k1)."""
+        k0 = ti.max(ti.cast(ti.floor(lo / self.dh), ti.i32), 0)
+        k1 = ti.min(ti.cast(ti.floor(hi / self.dh), ti.i32), self.ns - 1)
+        return k0, k1
+
+    @ti.func
+    def slab_weight(self, y, k):
+        """Volume (d^3) of the sphere of centre height y inside profile slice k."""
+        return cap_volume((k + 1) * self.dh - y) - cap_volume(k * self.dh - y)
+
+    @ti.func
+    def trap_status(self, y):
+        """0 free, 1 trapped at the bottom wall, 2 at the top (measure.trapped_mask)."""
+        s = 0
+        if y < self.trap_depth:
+            s = 1
+        if y > self.h - self.trap_depth:
+            s = 2
+        return s
+
+    # ------------------------------------------------------------------ series
+    @ti.kernel
+    def _series_row(self, row: ti.i32, step: ti.i64):
+        ti.loop_config(serialize=self.serial)
+        for k in range(TEMPERATURE_SLICES):
+            self.t_count[k] = 0.0
+            self.t_mom[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+            if k == 0:
+                self.t_sum[None] = 0.0
+                self.series[row, ROW_TRAP_BOTTOM] = 0.0
+                self.series[row, ROW_TRAP_TOP] = 0.0
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_flow):
+            x, v = self.sphere(i)
+            k = self.t_slice(x[1])
+            self.t_count[k] += 1.0
+            self.t_mom[k] += v
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_flow):
+            x, v = self.sphere(i)
+            k = self.t_slice(x[1])
+            fluct = v - self.t_mom[k] / ti.max(self.t_count[k], 1.0)
+            self.t_sum[None] += fluct.dot(fluct)
+            self.track_trapping(i, self.trap_status(x[1]), step, row)
+        ti.loop_config(serialize=self.serial)
+        for _ in range(1):
+            self.series[row, ROW_T] = self.t_sum[None] / (3.0 * ti.max(self.n_flow, 1))
+            for w in ti.static(range(2)):
+                for c in ti.static(range(3)):
+                    self.series[row, ROW_WALL + 3 * w + c] = self.eng.wall_force[w][c]
+            self.series[row, ROW_STEPS] = ti.cast(self.eng.steps[None], ti.f64)
+
+    @ti.func
+    def track_trapping(self, i, status, step, row):
+        """Sphere i's trapping at this sample: a trapping that ended (freed, or now at the
+        other wall) adds its length to the residences; a new one starts its clock."""
+        since = self.trap_since[i]
+        if since >= 0 and (status == 0 or status != self.trap_wall[i]):
+            self.res_count[None] += 1
+            self.res_steps[None] += step - since
+            since = -1
+        if status > 0:
+            if since < 0:
+                since = step
+                self.trap_wall[i] = status
+            if status == 1:
+                self.series[row, ROW_TRAP_BOTTOM] += 1.0
+            else:
+                self.series[row, ROW_TRAP_TOP] += 1.0
+        self.trap_since[i] = since
+
+    # ------------------------------------------------------------------ slices
+    @ti.kernel
+    def _profile_row(self, row: ti.i32):
+        zero = ti.Matrix.zero(ti.f64, 3, 3)
+        ti.loop_config(serialize=self.serial)
+        for k in range(self.ns):
+            self.w[k] = 0.0
+            self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+            self.kin[k] = zero
+            self.con[k] = zero
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_flow):  # volumes and momenta
+            x, v = self.sphere(i)
+            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
+            for k in range(k0, k1 + 1):
+                w = self.slab_weight(x[1], k)
+                self.w[k] += w
+                self.wv[k] += w * v
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_flow):  # velocity fluctuations about the slice's mean
+            x, v = self.sphere(i)
+            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
+            for k in range(k0, k1 + 1):
+                w = self.slab_weight(x[1], k)
+                if w > 0.0:
+                    fluct = v - self.wv[k] / self.w[k]
+                    self.kin[k] += w * fluct.outer_product(fluct)
+        ti.loop_config(serialize=self.serial)
+        for i in range(self.n_flow):  # contacts: each flowing pair once, and wall partners
+            for m in range(self.eng.nl.count[i]):
+                j = self.eng.nl.nbr[i, m]
+                if j > i:
+                    self.add_contact(i, j)
+        ti.loop_config(serialize=self.serial)
+        for k in range(self.ns):
+            self.write_profile(row, k)
+
+    @ti.func
+    def add_contact(self, i, j):
+        """The contact stress r (x) f of pair (i, j), if it touches, shared among the slices by
+        the y extent of its branch vector (measure._segment_fractions)."""
+        yi = ti.cast(self.eng.x[i][1], ti.f64)
+        d = ti.cast(self.eng.pair_displacement(self.eng.x[i], self.eng.x[j], 0), ti.f64)
+        r = d.norm()
+        if r < 1.0:
+            nij = d / r
+            dv = ti.cast(self.eng.relative_velocity(self.eng.v[i], self.eng.v[j],
+                                                    self.eng.x[i], self.eng.x[j]), ti.f64)
+            gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
+            f = (self.kn * (1.0 - r) - gamma * dv.dot(nij)) * nij
+            rf = d.outer_product(f)
+            yj = yi - d[1]
+            lo, hi = ti.min(yi, yj), ti.max(yi, yj)
+            length = hi - lo
+            if length > FLAT_SEGMENT:
+                k0, k1 = self.slab_range(lo, hi)
+                for k in range(k0, k1 + 1):
+                    inside = ti.min(hi, (k + 1) * self.dh) - ti.max(lo, k * self.dh)
+                    if inside > 0.0:
+                        self.con[k] += (inside / length) * rf
+            else:
+                k = ti.cast(ti.floor(lo / self.dh), ti.i32)
+                if 0 <= k < self.ns:
+                    self.con[k] += rf
+
+    @ti.func
+    def write_profile(self, row, k):
+        """Slice k's fields into profile row ``row`` (PROFILE_ROWS order; T is 0 where the slice
+        holds no sphere volume: the observer makes it NaN)."""
+        w = self.w[k]
+        kin = self.kin[k] * (self.density / self.slab)
+        con = self.con[k] / self.slab
+        u, t = 0.0, 0.0
+        if w > 0.0:
+            u = self.wv[k][0] / w
+            t = self.kin[k].trace() / (3.0 * w)
+        vals = ti.Vector([w / self.slab, u, t, kin[1, 1] + con[1, 1], -(kin[0, 1] + con[0, 1]),
+                          kin[1, 1], con[1, 1], -kin[0, 1], -con[0, 1]], dt=ti.f64)
+        for f in ti.static(range(len(PROFILE_ROWS))):
+            self.profile[row, f, k] = vals[f]
+
+    # ------------------------------------------------------------------ host side
+    def sample(self, row: int, step: int, slices: bool) -> None:
+        """Fill buffer row ``row`` at this step boundary (the profile row too if ``slices``)."""
+        self._series_row(row, step)
+        if slices:
+            self._profile_row(row)
+
+    def take(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the first ``rows`` series rows (rows, SERIES_WIDTH) and profile rows
+        (rows, fields, nslices); the buffer may then be refilled from row 0."""
+        if rows == 0:
+            return np.zeros((0, SERIES_WIDTH)), np.zeros((0, len(PROFILE_ROWS), self.ns))
+        return self.series.to_numpy()[:rows], self.profile.to_numpy()[:rows]
+
+    def trapping(self) -> dict:
+        """The trapping state: trap_since, trap_wall (per flowing sphere), the finished
+        trappings' count and summed steps."""
+        n = self.n_flow
+        return {"trap_since": self.trap_since.to_numpy()[:n].astype(np.int64),
+                "trap_wall": self.trap_wall.to_numpy()[:n].astype(np.int64),
+                "residence_count": int(self.res_count[None]),
+                "residence_steps": int(self.res_steps[None])}
+
+    def load_trapping(self, since: np.ndarray, wall: np.ndarray, count: int, steps: int) -> None:
+        """Restore the trapping state (a checkpoint's)."""
+        pad = self.trap_since.shape[0]
+        s = np.full(pad, -1, dtype=np.int64)
+        s[: len(since)] = since
+        w = np.zeros(pad, dtype=np.int32)
+        w[: len(wall)] = wall
+        self.trap_since.from_numpy(s)
+        self.trap_wall.from_numpy(w)
+        self.res_count[None] = int(count)
+        self.res_steps[None] = int(steps)

@@ -1,0 +1,102 @@
+"""The measurements taken on the device (taichi_shear.device_measure) against the NumPy
+estimators of taichi_shear.measure, on the same run at the same steps.
+
+Tolerances: the device sums the same terms in another order (and the slab temperature in two
+passes where NumPy takes one), so the values agree to rounding: 1e-12 relative for the
+temperature (about 3132 terms of similar size; 1e-16 each), 1e-12 of each field's largest
+value for the profiles (stress sums of terms of both signs).  The wall stresses read the same
+wall sums and the trapped counts are integers: those are equal exactly."""
+
+import numpy as np
+import pytest
+from conftest import make_params
+
+from taichi_shear.observers import PROFILE_FIELDS, Measurements
+from taichi_shear.simulation import Simulation
+
+CELL = {"n": 300, "lx": 8.0, "lz": 6.0, "h": 6.0, "seed": 2, "init": "linear",
+        "init_fluct": 0.3, "placement": "random"}  # spheres come and go at the walls at once
+OPTIONS = {"nslices": 8, "series_every": 250, "profile_every": 500, "average_from": 1000,
+           "trap_depth": 0.9, "history_every": 1000}
+
+
+def pair(sim):
+    """A device observer and a NumPy one on the same run."""
+    return (Measurements(sim, **OPTIONS), Measurements(sim, **OPTIONS, device=False))
+
+
+def assert_agree(dev: Measurements, ref: Measurements) -> None:
+    a, b = dev.results(), ref.results()
+    assert a["samples"] == b["samples"] > 0
+    for k in ("p_bottom", "p_top", "s_bottom", "s_top", "trapped_bottom", "trapped_top",
+              "step"):
+        np.testing.assert_array_equal(a["series"][k], b["series"][k])
+    np.testing.assert_allclose(a["series"]["T"], b["series"]["T"], rtol=1e-12)
+    for k in PROFILE_FIELDS:
+        scale = np.nanmax(np.abs(b["profile"][k]))
+        np.testing.assert_allclose(a["profile"][k], b["profile"][k], rtol=0, atol=1e-12 * scale)
+    assert a["residence_steps"] == b["residence_steps"]
+    ha, hb = dev.history_arrays(), ref.history_arrays()
+    assert list(ha["step"]) == list(hb["step"]) and len(ha["step"]) > 0
+    for k in PROFILE_FIELDS + ("slip_bottom", "slip_top", "nu_core"):
+        scale = np.nanmax(np.abs(hb[k]))
+        np.testing.assert_allclose(ha[k], hb[k], rtol=0, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("mode", ["serial", "parallel"])
+def test_device_measurements_equal_the_numpy_estimators(mode):
+    """Both stepping modes (serial: one thread; parallel: the GPU path's atomic sums, here on
+    the CPU), across more samples than one buffer holds (the rows are copied out in turns)."""
+    sim = Simulation(make_params(CELL, {"e": 0.8}, {"mode": mode}).validate())
+    dev, ref = pair(sim)
+    dev.dev.capacity = 5  # copy out every 5 rows: 25 samples cross several refills
+    sim.advance(6000)
+    assert_agree(dev, ref)
+    assert dev.results()["residence_steps"]["finished"] > 0  # the trapping code ran
+
+
+def test_device_measurements_follow_a_regrown_engine(tmp_path):
+    """A neighbour list that overflows mid-run moves the run to a new engine: the device
+    observer copies out its rows, carries its trapping state over and measures on the new
+    engine, still equal to the NumPy estimators."""
+    sim = Simulation(make_params(CELL, {"e": 0.8}, {"skin": 0.3})
+                     .validate(), out=str(tmp_path))
+    need_row = int(sim.engine.nl.need_row[None])  # squeeze the rows: a later build overflows
+    sim.row_capacity = need_row
+    sim.engine = sim._new_engine(need_row)
+    sim.engine.load(sim.scene.x, sim.scene.v)
+    sim.engine.prime()
+    dev, ref = pair(sim)
+    first = dev.dev
+    sim.params.run.steps_per_launch = 250
+    sim.run(6000)
+    assert sim.overflows >= 1 and dev.dev is not first
+    assert_agree(dev, ref)
+
+
+def test_device_state_round_trips_through_a_checkpoint():
+    """The observer's state (the device's trapping clocks included) restored into a fresh
+    observer gives the same results as the one it came from."""
+    sim = Simulation(make_params(CELL, {"e": 0.8}, {}).validate())
+    dev = Measurements(sim, **OPTIONS)
+    sim.advance(3000)
+    st = dev.state()
+    again = Measurements(sim, **OPTIONS)  # attached from here on, beside dev
+    again.load_state(st)
+    sim.advance(3000)
+    a, b = dev.results(), again.results()
+    assert a["residence_steps"] == b["residence_steps"]
+    for k in ("T", "p_bottom", "trapped_top"):
+        np.testing.assert_array_equal(a["series"][k], b["series"][k])
+    np.testing.assert_array_equal(a["profile"]["s"], b["profile"]["s"])
+
+
+def test_device_check_agrees_on_the_cpu():
+    """The prepared GPU check (bench --device-check) run on the CPU backend: the parallel mode
+    (the GPU path) against the serial reference from the same state, bit for bit on the CPU
+    (both modes sum each sphere's forces in the same order)."""
+    from taichi_shear.device_bench import agreement
+
+    a = agreement("cpu", steps=2000)  # by then both walls carry load
+    assert a["ok"] and a["max_dx"] == 0.0 and a["max_dv"] == 0.0
+    assert a["ref"]["T"] > 0 and a["ref"]["p_bottom"] > 0 and a["ref"]["p_top"] > 0
