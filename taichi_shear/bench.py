@@ -200,6 +200,35 @@ def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
     return {label: statistics.median(r) for label, r in rates.items()}
 
 
+REPEAT_LINE = re.compile(r"repeat 1: taichi ([\d,]+) steps/s")
+
+
+def busy_comparison(args) -> dict:
+    """Steps/s of one thread and of a team of ``args.threads`` on a machine kept busy by
+    ``args.busy`` CPU-bound child processes: each timed in a fresh process (this bench with
+    --repeats 1, after --equil steps), alternated ``args.repeats`` times while the children
+    spin.  Returns {threads: {"rates": [...], "fell_back": runs that went on with one
+    thread}}."""
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(args.busy)]
+    out = {t: {"rates": [], "fell_back": 0} for t in (1, args.threads)}
+    try:
+        for _ in range(args.repeats):
+            for t in out:
+                cmd = [sys.executable, "-m", "taichi_shear.bench", "--no-lammps", "--no-jit",
+                       "--no-launch", "--no-render", "--no-measure", "--threads", str(t),
+                       "--steps", str(args.steps), "--equil", str(args.equil), "--repeats", "1"]
+                r = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+                m = REPEAT_LINE.search(r.stdout)
+                out[t]["rates"].append(float(m.group(1).replace(",", "")) if m else float("nan"))
+                out[t]["fell_back"] += "slower than one thread" in r.stderr
+    finally:
+        for p in spinners:
+            p.kill()
+            p.wait()
+    return out
+
+
 def render_costs(sim, steps: int, repeats: int, out_dir: str) -> dict:
     """Seconds per 1280x720 frame of the cell (side and oblique views) and the slowdown of a run
     with live frames at the default interval (run.movie_every), interleaved with plain runs."""
@@ -300,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="speed against error over dt, precision and skin (taichi_shear.accuracy)")
     ap.add_argument("--plot", default="docs/speed_vs_error.png",
                     help="with --accuracy: where to save the speed-error plot")
+    ap.add_argument("--busy", type=int, default=0, metavar="K",
+                    help="time one thread against the team of --threads while K CPU-bound "
+                         "processes keep the machine busy (each run in a fresh process)")
     ap.add_argument("--device-check", action="store_true",
                     help="the GPU path's check and scaling (taichi_shear.device_bench); "
                          "implied by --arch other than cpu")
@@ -332,6 +364,19 @@ def main(argv: list[str] | None = None) -> int:
     mi = machine_info()
     print(f"machine: {mi['processor']}, {mi['cores']} cores, Python {mi['python']}, "
           f"{time.strftime('%Y-%m-%d %H:%M')}")
+    if args.busy:
+        res = busy_comparison(args)
+        print(f"\n## one thread against a team of {args.threads}, {args.busy} CPU-bound "
+              f"process(es) running, {args.steps} steps a run after {args.equil}, "
+              f"{args.repeats} alternated runs each")
+        print("| threads | steps/s (median) | runs | went on with one thread |")
+        print("|---|---|---|---|")
+        for t, r in res.items():
+            print(f"| {t} | {statistics.median(r['rates']):,.0f} | "
+                  f"{', '.join(f'{x:,.0f}' for x in r['rates'])} | {r['fell_back']} |")
+        one, team = (statistics.median(res[t]["rates"]) for t in (1, args.threads))
+        print(f"ratio team / one thread = {team / one:.2f} (target >= 0.9)")
+        return 0
     if args.device_check or args.arch != "cpu":
         from .device_bench import report
 

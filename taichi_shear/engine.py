@@ -140,6 +140,7 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
         self._alloc_list(scene, row_capacity)
         self._alloc_team_buffers(dtype)
         self._alloc_team()
+        self.members[None] = self.team
 
     @ti.func
     def member_rebuild(self, t, lo, hi, gen):
@@ -148,16 +149,16 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
         shared out again.  The same list as rebuild_body, in the same order."""
         if t == 0:
             self.bin_spheres()
-        gen = self.barrier(gen, BINNED)
+        gen = self.barrier(gen, BINNED, t)
         n = 0
         for i in range(lo, hi):
             self.nl.build_row(i, self.x, self.box, self.member_shift(t))
             n += self.nl.count[i]
         self.member_rows[t] = n
-        gen = self.barrier(gen, ROWS)
+        gen = self.barrier(gen, ROWS, t)
         if self.decision[None] == OK:
             self.nl.flatten_range(lo, hi, self.row_lo[t])
-        return self.barrier(gen, FLATTENED)
+        return self.barrier(gen, FLATTENED, t)
 
     @ti.func
     def member_steps(self, t, nsteps):
@@ -171,12 +172,12 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
                 self.set_shift(t, step0 + s + 1)
                 self.wmax_member[t] = self.drift_range(lo, hi, self.n_flow + wlo,
                                                        self.n_flow + whi, s > 0, t)
-                gen = self.barrier(gen, DRIFTED)
+                gen = self.barrier(gen, DRIFTED, t)
                 if self.decision[None] == OK and self.rebuild_now[None] != 0:
                     gen = self.member_rebuild(t, lo, hi, gen)
                 if self.decision[None] == OK:
                     self.forces_member(t)
-                    gen = self.barrier(gen, FORCES)
+                    gen = self.barrier(gen, FORCES, t)
                     if self.decision[None] == OK and s == nsteps - 1:
                         for i in range(lo, hi):
                             self.kick_one(i)
@@ -193,7 +194,7 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
         next step's drift and the last kick closes the launch, so between launches the state is
         at a step boundary."""
         ti.loop_config(serialize=self.team == 1, block_dim=TEAM_SLOT)
-        for slot in range(self.team * TEAM_SLOT):
+        for slot in range(self.members[None] * TEAM_SLOT):
             if slot % TEAM_SLOT == 0:
                 self.member_steps(slot // TEAM_SLOT, nsteps)
 

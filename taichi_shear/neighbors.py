@@ -317,8 +317,9 @@ class ListLifecycle:
     def split_pairs(self):
         """Share the flattened pairs among the team members in equal contiguous runs."""
         n = self.nl.n_pairs[None]
+        m = self.members[None]
         for k in range(self.team + 1):
-            self.pair_lo[k] = ti.cast(ti.cast(n, ti.i64) * k // self.team, ti.i32)
+            self.pair_lo[k] = ti.cast(ti.cast(n, ti.i64) * ti.min(k, m) // m, ti.i32)
 
     def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(i, j) of the neighbour list, each flowing pair once (j > i) plus the wall partners."""

@@ -240,6 +240,10 @@ class RunParams:
     arch: str = spec("cpu", str, choices=U.ARCHES, doc="Taichi backend")
     threads: int = spec(1, int, lo=1, hi=1024,
                         doc="CPU threads: a team in the serial mode's kernel, or parallel loops")
+    team_watch: bool = spec(True, bool,
+                            doc="a team that waits at its barriers longer than one thread would "
+                                "take goes on with one thread (off: it runs on, so runs at one "
+                                "thread count stay bit-identical whatever the machine's load)")
     mode: str = spec("auto", str, choices=("auto",) + U.MODES,
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
@@ -320,7 +324,7 @@ from its default is an error, never silently ignored."""
 
 RUN_SECTIONS = {
     "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "steps_per_launch"),
-    "backend": ("arch", "precision", "threads", "mode"),
+    "backend": ("arch", "precision", "threads", "team_watch", "mode"),
     "output": ("out", "progress", "slices", "series_every", "profile_every", "sample_from",
                "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",
                "steady_slip_drift", "steady_nu_drift", "history_window",
@@ -510,7 +514,8 @@ class Params:
 
 
 RESUME_SAFE = frozenset({
-    "run.steps", "run.average_steps", "run.threads", "run.steps_per_launch", "run.progress",
+    "run.steps", "run.average_steps", "run.threads", "run.team_watch", "run.steps_per_launch",
+    "run.progress",
     "run.out", "run.checkpoint_every", "run.snapshot_every", "run.live", "run.movie_every",
     "run.movie_view", "run.movie_color", "run.movie_width", "run.movie_height",
 })

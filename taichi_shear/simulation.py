@@ -29,6 +29,12 @@ from . import engine as E
 from .measure import mean_temperature
 from .params import Params
 from .snapshot import Snapshot
+from .team import team_is_losing
+
+TEAM_PATIENCE = 3
+"""Launches in a row the team must lose to one thread (team.team_is_losing) before the run
+goes on with one thread: one slow launch (a page fault, another process's burst) is not enough,
+a machine that stays busy is (three launches: a few tenths of a second at 1000 steps each)."""
 
 GROWTH = 1.5
 """Factor by which a capacity that overflowed is grown beyond the size the build needed."""
@@ -105,6 +111,7 @@ class Simulation:
         self.stop_requested: str | None = None  # set by a signal handler; checked between launches
         self.row_capacity = 48
         self.team = r.threads if self.mode == "serial" else 1
+        self.team_losses = 0  # launches in a row in which the team was slower than one thread
         self.engine = self._new_engine(self.row_capacity)
         self.engine.load(self.scene.x, self.scene.v)
         t0 = time.perf_counter()
@@ -151,6 +158,22 @@ class Simulation:
         warnings.warn(f"run.threads = {self.params.run.threads}: the threads did not run "
                       f"concurrently; continuing on one thread from step {good['step']}",
                       RuntimeWarning, stacklevel=2)
+
+    def _watch_team(self, launch_s: float) -> None:
+        """After a good launch of a team: if the longest barrier wait of a member says one
+        thread would have been faster (team.team_is_losing) in TEAM_PATIENCE launches in a row,
+        go on with one thread from here."""
+        wait = float(self.engine.take_spins().max()) * self.engine.spin_seconds()
+        self.team_losses = self.team_losses + 1 if team_is_losing(launch_s, wait, self.team) else 0
+        if self.team_losses >= TEAM_PATIENCE:
+            import warnings
+
+            self.engine.one_member()
+            self.team = 1
+            warnings.warn(f"run.threads = {self.params.run.threads}: a member waited "
+                          f"{wait / launch_s:.0%} of a launch at the barriers, slower than one "
+                          f"thread would be; continuing on one thread from step {self.step}",
+                          RuntimeWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ state
     def set_state(self, x: np.ndarray, v: np.ndarray) -> None:
@@ -238,7 +261,8 @@ class Simulation:
                         self._steps_to_trigger())
             t0 = time.perf_counter()
             done = self.engine.advance(chunk)
-            self.timings["run_s"] += time.perf_counter() - t0
+            launch_s = time.perf_counter() - t0
+            self.timings["run_s"] += launch_s
             self.timings["steps"] += done
             if self.engine.status_code() == E.OVERFLOW:
                 self.engine.clear_status()
@@ -247,6 +271,8 @@ class Simulation:
                 self._one_thread()
                 continue
             self._raise_on_guard()
+            if self.team > 1 and self.params.run.team_watch:
+                self._watch_team(launch_s)
             for every, fn in self.observers:
                 if self.step % every == 0:
                     fn(self)

@@ -12,6 +12,7 @@ from .state import ERR_TEAM, OVERFLOW
 # 512-iteration blocks on two.
 TEAM_SLOT = 512
 SPIN_LIMIT = 1 << 27  # barrier spins (~3 s) before a member concludes the team is not concurrent
+SPIN_PROBE = 1 << 20  # spins of the probe that times one spin (a few ms)
 
 # barrier kinds: what the last member to arrive does before releasing the others
 BINNED = 0      # a build's binning is done (nothing to decide)
@@ -19,6 +20,15 @@ DRIFTED = 1     # the drift is done: decide whether the list must be rebuilt
 FORCES = 3      # the forces are summed: count the step
 ROWS = 4        # a build's rows are built: overflow check, each member's flattening offset
 FLATTENED = 5   # the rows are flattened: share the pairs out
+
+
+def team_is_losing(launch_s: float, max_wait_s: float, team: int) -> bool:
+    """Whether one thread would have run a launch faster than the team did.  The member that
+    waited longest at the barriers (``max_wait_s`` of the launch's ``launch_s``) spent the rest
+    on its own share of the work, one ``team``-th of it, so one thread doing every share would
+    have taken about team x (launch_s - max_wait_s) (a little less: no barriers).  On a machine
+    where the members do not run at the same time the waits grow and this turns true."""
+    return team > 1 and launch_s > team * (launch_s - max_wait_s)
 
 
 @ti.data_oriented
@@ -35,11 +45,17 @@ class Team:
         self.bar_gen = ti.field(ti.i32, ())
         self.decision = ti.field(ti.i32, ())
         self.rebuild_now = ti.field(ti.i32, ())
+        self.spins = ti.field(ti.i64, t)  # each member's barrier spins since the last reading
+        # members that work (<= team): one after the team lost to one thread (one_member)
+        self.members = ti.field(ti.i32, ())
+        self.probe = ti.field(ti.i32, ())
+        self._spin_s = None
 
     @ti.func
     def share(self, t, n):
-        """[lo, hi) of n items for team member t."""
-        return n * t // self.team, n * (t + 1) // self.team
+        """[lo, hi) of n items for team member t (of the members that work)."""
+        m = self.members[None]
+        return n * t // m, n * (t + 1) // m
 
     @ti.func
     def at_barrier(self, kind: ti.template()):
@@ -51,7 +67,8 @@ class Team:
         if ti.static(kind == DRIFTED):
             wmax = self.wmax_member[0]
             for k in ti.static(range(1, self.team)):
-                wmax = ti.max(wmax, self.wmax_member[k])
+                if k < self.members[None]:
+                    wmax = ti.max(wmax, self.wmax_member[k])
             self.rebuild_now[None] = self.age_list(wmax)
         if ti.static(kind == FORCES):
             self.steps[None] += 1
@@ -60,21 +77,23 @@ class Team:
                 self.status[None] = OVERFLOW
             self.row_lo[0] = 0
             for k in ti.static(range(self.team)):
-                self.row_lo[k + 1] = self.row_lo[k] + self.member_rows[k]
+                self.row_lo[k + 1] = self.row_lo[k] + ti.select(k < self.members[None],
+                                                                self.member_rows[k], 0)
         if ti.static(kind == FLATTENED):  # rows flattened: share the pairs out
             self.nl.n_pairs[None] = self.row_lo[self.team]
             self.split_pairs()
         self.decision[None] = self.status[None]
 
     @ti.func
-    def barrier(self, gen, kind: ti.template()):
-        """Wait until every member has arrived (generation ``gen``); returns the next one.  The
-        reads and writes of the spin are atomics, so the compiler cannot hoist them and they
-        order the members' plain writes before the release (x86 atomics are full fences)."""
+    def barrier(self, gen, kind: ti.template(), t):
+        """Member t waits until every member has arrived (generation ``gen``); returns the next
+        one.  The reads and writes of the spin are atomics, so the compiler cannot hoist them
+        and they order the members' plain writes before the release (x86 atomics are full
+        fences).  The spins are counted per member (:meth:`take_spins`)."""
         if ti.static(self.team == 1):
             self.at_barrier(kind)
         else:
-            if ti.atomic_add(self.bar_count[None], 1) == self.team - 1:
+            if ti.atomic_add(self.bar_count[None], 1) == self.members[None] - 1:
                 self.bar_count[None] = 0
                 self.at_barrier(kind)
                 ti.atomic_add(self.bar_gen[None], 1)
@@ -86,4 +105,53 @@ class Team:
                         self.status[None] = ERR_TEAM
                         self.decision[None] = ERR_TEAM
                         ti.atomic_add(self.bar_gen[None], 1)
+                self.spins[t] += spins
         return gen + 1
+
+    @ti.kernel
+    def _spin_probe(self, n: ti.i32) -> ti.i32:
+        """Spin n times as a waiting member does: an atomic read and a count each."""
+        self.probe[None] = 0
+        spins = 0
+        for _ in range(1):  # a parallel loop: a serialized one demotes the atomics to plain
+            k = 0           # loads and stores, which the compiler then folds
+            while ti.atomic_add(self.probe[None], 0) == 0 and k < n:
+                k += 1
+            spins = k
+        return spins
+
+    def spin_seconds(self) -> float:
+        """Seconds one barrier spin takes here (the fastest of three timed probes; measured
+        once per engine)."""
+        if self._spin_s is None:
+            import time
+
+            self._spin_probe(1)  # compile outside the timing
+            best = float("inf")
+            for _ in range(3):
+                t0 = time.perf_counter()
+                n = self._spin_probe(SPIN_PROBE)
+                best = min(best, (time.perf_counter() - t0) / max(n, 1))
+            self._spin_s = best
+        return self._spin_s
+
+    def one_member(self) -> None:
+        """From the next launch on, member 0 alone does all the work (the team's kernel as
+        compiled, with one member: each sphere's force is member 0's buffer plus the others'
+        empty ones, so the steps are one thread's, bit for bit, with no new engine to build)."""
+        self.members[None] = 1
+        self._share_pairs_again()
+
+    @ti.kernel
+    def _share_pairs_again(self):
+        """The pairs shared out among the members that work now (a list keeps its shares
+        until the next build)."""
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.split_pairs()
+
+    def take_spins(self):
+        """Each member's barrier spins since the last call (a NumPy array), then zero."""
+        out = self.spins.to_numpy()
+        self.spins.fill(0)
+        return out

@@ -30,7 +30,7 @@ def test_quiet_spheres_fast_path_equals_the_full_update(monkeypatch, threads):
     from taichi_shear import backend
 
     backend.init("cpu", "f64", threads)
-    run = {"threads": threads, "mode": "serial"}
+    run = {"threads": threads, "mode": "serial", "team_watch": False}  # both stay a team
     fast = make_sim(SMALL, {"e": 0.7}, run)
     monkeypatch.setattr(E, "QUIET_PATH", False)
     full = make_sim(SMALL, {"e": 0.7}, run)

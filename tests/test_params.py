@@ -87,7 +87,7 @@ def test_run_sections_cover_every_run_parameter_once_and_commands_take_the_schem
     assert sorted(names) == sorted(f.name for f in dataclasses.fields(RunParams))
     assert len(names) == len(set(names))
     assert RunParams().section("backend") == {"arch": "cpu", "precision": "f64", "threads": 1,
-                                              "mode": "auto"}
+                                              "team_watch": True, "mode": "auto"}
     ap = argparse.ArgumentParser(exit_on_error=False)
     parameter_option(ap, "--threads", "run.threads")
     parameter_option(ap, "--view", "run.movie_view")

@@ -158,7 +158,7 @@ for name, mode, threads in (("serial", "serial", 1), ("parallel", "parallel", 1)
                             ("team", "serial", 2)):
     p = Params.from_dict({"scene": SHEAR_SCENE, "contact": {"e": 0.7},
                           "run": {"mode": mode, "threads": threads, "progress": False,
-                                  "steps_per_launch": 700}}).validate()
+                                  "steps_per_launch": 700, "team_watch": False}}).validate()
     sim = Simulation(p)
     sim.run(6000)
     out[name] = sim.engine.positions().tolist(), sim.engine.velocities().tolist(), sim.team

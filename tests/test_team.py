@@ -16,13 +16,21 @@ from taichi_shear.params import Params
 from taichi_shear.simulation import Simulation
 
 threads, runtime_threads, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
-squeeze = len(sys.argv) > 4  # row capacity cut to the first build's need: later builds overflow
+squeeze = "squeeze" in sys.argv[4:]  # row capacity cut to the first build's need: later builds overflow
 # (from the lattice, whose rows are shortest at the start; the random placement's are longest)
 p = Params.from_dict({
     "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
               "seed": 5, "placement": "lattice"},
     "contact": {"e": 0.7},
     "run": {"threads": threads, "progress": False, "steps": 3000}}).validate()
+# every launch counts as lost to one thread ("losing"); the other cases test the team's own
+# arithmetic, which a busy test machine must not switch off half-way (run.team_watch off)
+losing = "losing" in sys.argv[4:]
+p.run.team_watch = losing
+if losing:
+    import taichi_shear.simulation as simulation
+    simulation.team_is_losing = lambda launch_s, wait_s, team: True
+    p.run.steps_per_launch = 500  # six launches: three lost by the team, three on one thread
 _init = backend.init
 backend.init = lambda arch, precision, threads: _init(arch, precision, runtime_threads)
 with warnings.catch_warnings(record=True) as caught:
@@ -80,6 +88,31 @@ def test_team_that_cannot_run_concurrently_falls_back_to_one_thread(tmp_path):
     for k in ("x", "v", "wf"):
         assert np.array_equal(got[k], one[k]), k
 
+
+def test_team_slower_than_one_thread_goes_on_with_one_thread(tmp_path):
+    """A team that loses to one thread (here: told so at every launch) in TEAM_PATIENCE
+    launches in a row goes on, warned, with one thread from the current state: the run still
+    ends where a one-thread run ends, to the rounding of the team's force sums before."""
+    from taichi_shear.simulation import TEAM_PATIENCE
+
+    one_info, one = run(tmp_path, "one", 1, 1)
+    info, got = run(tmp_path, "losing", 2, 2, "losing")
+    assert info["team"] == 1 and info["steps"] == 3000
+    switch = 500 * TEAM_PATIENCE
+    assert any("slower than one thread" in w and f"from step {switch}" in w
+               for w in info["warnings"]), info["warnings"]
+    np.testing.assert_allclose(got["x"], one["x"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(got["v"], one["v"], rtol=0, atol=1e-10)
+
+
+def test_team_is_losing_reads_the_longest_wait():
+    """One thread would take team x (launch - longest wait): a member that waited more than
+    half of a launch of a team of two means one thread would have been faster."""
+    from taichi_shear.team import team_is_losing
+
+    assert team_is_losing(1.0, 0.6, 2) and not team_is_losing(1.0, 0.4, 2)
+    assert team_is_losing(1.0, 0.7, 3) and not team_is_losing(1.0, 0.6, 3)
+    assert not team_is_losing(1.0, 0.99, 1)
 
 
 def test_team_handles_a_list_overflow(tmp_path):
