@@ -153,6 +153,13 @@ class Job:
             self.meas.load_state({k[2:]: v for k, v in state.items() if k.startswith("m_")})
             if meta.get("average_from") is not None:
                 self.meas.average_from = int(meta["average_from"])
+            r = self.p.run
+            if self.phase == "fixed" and self.meas.average_from >= r.steps:
+                raise ParameterError(
+                    f"run.steps = {r.steps}: this run averages its profiles from step "
+                    f"{self.meas.average_from} (run.sample_from of the run.steps it started "
+                    f"with), so it would end with none; resume with run.steps > "
+                    f"{self.meas.average_from}")
 
     # ------------------------------------------------------------------ running
     def run(self) -> dict:

@@ -9,6 +9,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 from conftest import make_params
 
 from taichi_shear.io import read_state
@@ -139,3 +140,34 @@ def test_until_steady_never_steady_averages_the_last_steps(tmp_path):
     assert m["steady_step"] is None
     assert summary["step"] == 12000
     assert m["average_from_step"] == 8000 and m["samples"] >= 2
+
+
+def test_resume_that_would_end_before_the_averaging_is_refused(tmp_path):
+    """A fixed-length run stopped before its averaging began, resumed with a run.steps that ends
+    before that step, would write no profile at all: refused at once, naming run.steps and the
+    step the averaging starts at; a run.steps past it resumes."""
+    from conftest import make_params
+
+    from taichi_shear.params import ParameterError
+    from taichi_shear.runner import Job, resume_params
+    from taichi_shear.simulation import RunInterrupted
+
+    out = str(tmp_path / "run")
+    p = make_params({"n": 300, "lx": 8.0, "lz": 6.0, "h": 6.0, "seed": 2}, {"e": 0.8},
+                    {"steps": 4000, "sample_from": 0.5, "series_every": 250,
+                     "profile_every": 500, "checkpoint_every": 1000, "out": out}).validate()
+    job = Job(p)
+
+    def stop(sim):
+        if sim.step == 1500:
+            sim.stop_requested = "SIGINT"
+
+    job.sim.attach(500, stop)
+    with pytest.raises(RunInterrupted):  # stopped with a checkpoint at step 1500
+        job.run()
+    q = resume_params(out)
+    q.run.steps = 1800  # past the checkpoint (step 1500), before the averaging (step 2000)
+    with pytest.raises(ParameterError, match=r"run.steps = 1800.*from step 2000"):
+        Job(q.validate(), resume=out)
+    q.run.steps = 2500
+    assert Job(q.validate(), resume=out).run()["measurements"]["samples"] == 2
