@@ -21,6 +21,8 @@ import sys
 import tempfile
 import time
 
+from .benchcell import PAPER_N, cell_size, make_params  # noqa: F401  (the bench's cell)
+
 LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (\d+) steps/s")
 
 
@@ -49,16 +51,6 @@ def run_lammps(script: str, steps: int) -> dict[int, float]:
     return out
 
 
-PAPER_N, PAPER_LX, PAPER_LZ = 3132, 20.0, 10.0
-
-
-def cell_size(n: int) -> tuple[float, float]:
-    """(lx, lz) of a cell holding n flowing spheres at the paper's density (same gap H = 18,
-    the paper's aspect ratio): the paper's cell widened by sqrt(n / 3132) in x and z."""
-    k = (n / PAPER_N) ** 0.5
-    return PAPER_LX * k, PAPER_LZ * k
-
-
 def rss_bytes() -> int:
     """This process's resident memory (bytes), from /proc (0 where it cannot be read)."""
     try:
@@ -69,23 +61,6 @@ def rss_bytes() -> int:
     except OSError:
         pass
     return 0
-
-
-def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
-                n: int = PAPER_N):
-    from .params import Params
-
-    lx, lz = cell_size(n)
-    p = Params.from_dict({
-        # the lattice start: the same cell as every earlier benchmark, and set up in seconds
-        # at N = 10^6, where the random placement's push-off would take minutes
-        "scene": {"kind": "shear", "n": n, "lx": lx, "lz": lz, "psi": "pi/5", "init": "linear",
-                  "init_fluct": 0.1, "seed": 12345, "placement": "lattice"},
-        "contact": {"kn": 2e5, "e": 0.7},
-        "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
-                "skin": skin, "progress": False, "steps_per_launch": 1000},
-    })
-    return p.validate()
 
 
 def simple_shear_params(cell, args, temperature: float, n: int = PAPER_N):

@@ -31,7 +31,7 @@ PRECISIONS = ("f64", "f32")
 
 
 def _cell(arch: str, mode: str, precision: str, n: int, threads: int = 1, skin: float = 0.1):
-    from .bench import make_params
+    from .benchcell import make_params
     from .simulation import Simulation
 
     return Simulation(make_params(arch, threads, mode, precision, skin, n))

@@ -121,6 +121,11 @@ def test_a_killed_worker_resumes_its_case_bit_identical(tmp_path):
 def test_ctrl_c_stops_every_run_with_a_checkpoint_and_a_rerun_finishes(tmp_path):
     """SIGINT to the whole process group, as a terminal's Ctrl-C sends it."""
     path = write(tmp_path, 400000, ckpt=2000)
+    # averaging from step 20,000, so that the shorter rerun below still averages (a rerun
+    # that would end before the averaging starts is refused: tests/test_checkpoint.py)
+    text = open(path).read()
+    assert "sample_from = 0.5" in text
+    open(path, "w").write(text.replace("sample_from = 0.5", "sample_from = 0.05"))
     proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", path, "--jobs",
                              "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
@@ -147,6 +152,8 @@ def test_ctrl_c_stops_every_run_with_a_checkpoint_and_a_rerun_finishes(tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     row = index(tmp_path)["e0.7"]
     assert row["state"] == "done" and row["step"] == max(30000, stopped_at)
+    summary = json.loads((res / "e0.7" / "summary.json").read_text())
+    assert summary["measurements"]["samples"] > 0  # the profile was averaged
 
 
 def test_a_changed_case_is_refused_then_restarted_on_request(tmp_path):
@@ -233,6 +240,10 @@ def test_the_slurm_example_file_is_valid():
 
 def test_a_killed_sweep_takes_its_runs_with_it_and_the_rerun_reports_it(tmp_path):
     path = write(tmp_path, 4000000, ckpt=2000)
+    # averaging from step 4,000, so that the rerun's 6,000 steps still average (a rerun that
+    # would end before the averaging starts is refused: tests/test_checkpoint.py)
+    text = open(path).read()
+    open(path, "w").write(text.replace("sample_from = 0.5", "sample_from = 0.001"))
     proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", path, "--jobs",
                              "2", "--only", "e0.7,e0.9"], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
