@@ -23,17 +23,13 @@ this cell); parallel mode (the GPU) runs them in parallel with atomic sums.
 import numpy as np
 import taichi as ti
 
-from .measure import FLAT_SEGMENT, TEMPERATURE_SLICES
+from .measure import FLAT_SEGMENT, PROFILE_FIELDS, TEMPERATURE_SLICES
 from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME
 
 ROW_T, ROW_WALL, ROW_STEPS, ROW_TRAP_BOTTOM, ROW_TRAP_TOP = 0, 1, 7, 8, 9
 SERIES_WIDTH = 10
 """A series row: T, the walls' summed forces (bottom x, y, z, top x, y, z), the engine's step
 counter, the trapped counts at the bottom and the top wall."""
-
-PROFILE_ROWS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy_contact",
-                "s_kinetic", "s_contact")
-"""The slice fields of a profile row, in order (observers.PROFILE_FIELDS)."""
 
 DEFAULT_CAPACITY = 64
 """Rows a buffer holds before the observer copies them out (a few hundred kB at 20 slices)."""
@@ -71,7 +67,7 @@ class DeviceSampler:
         n, ns, nt = max(1, self.n_flow), self.ns, TEMPERATURE_SLICES
         f64 = ti.f64
         self.series = ti.field(f64, (self.capacity, SERIES_WIDTH))
-        self.profile = ti.field(f64, (self.capacity, len(PROFILE_ROWS), ns))
+        self.profile = ti.field(f64, (self.capacity, len(PROFILE_FIELDS), ns))
         # scratch: the temperature's slices by centre, the profile's slab sums
         self.t_count = ti.field(f64, nt)
         self.t_mom = ti.Vector.field(3, f64, nt)
@@ -240,7 +236,7 @@ class DeviceSampler:
 
     @ti.func
     def write_profile(self, row, k):
-        """Slice k's fields into profile row ``row`` (PROFILE_ROWS order; T is 0 where the slice
+        """Slice k's fields into profile row ``row`` (PROFILE_FIELDS order; T is 0 where the slice
         holds no sphere volume: the observer makes it NaN)."""
         w = self.w[k]
         kin = self.kin[k] * (self.density / self.slab)
@@ -251,7 +247,7 @@ class DeviceSampler:
             t = self.kin[k].trace() / (3.0 * w)
         vals = ti.Vector([w / self.slab, u, t, kin[1, 1] + con[1, 1], -(kin[0, 1] + con[0, 1]),
                           kin[1, 1], con[1, 1], -kin[0, 1], -con[0, 1]], dt=ti.f64)
-        for f in ti.static(range(len(PROFILE_ROWS))):
+        for f in ti.static(range(len(PROFILE_FIELDS))):
             self.profile[row, f, k] = vals[f]
 
     # ------------------------------------------------------------------ host side
@@ -265,7 +261,7 @@ class DeviceSampler:
         """Copies of the first ``rows`` series rows (rows, SERIES_WIDTH) and profile rows
         (rows, fields, nslices); the buffer may then be refilled from row 0."""
         if rows == 0:
-            return np.zeros((0, SERIES_WIDTH)), np.zeros((0, len(PROFILE_ROWS), self.ns))
+            return np.zeros((0, SERIES_WIDTH)), np.zeros((0, len(PROFILE_FIELDS), self.ns))
         return self.series.to_numpy()[:rows], self.profile.to_numpy()[:rows]
 
     def trapping(self) -> dict:

@@ -24,6 +24,11 @@ from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME  # noqa: F401,E402
 TEMPERATURE_SLICES = 20
 """Slices (by centre) whose mean velocities the space-averaged temperature subtracts."""
 
+PROFILE_FIELDS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy_contact",
+                  "s_kinetic", "s_contact")
+"""The slice fields of one profile sample, in the order the observers and the device's profile
+rows keep them."""
+
 FLAT_SEGMENT = 1e-12
 """A contact's branch vector with less y extent than this (d) goes wholly to the slab holding
 it (its share of each slab would be 0/0)."""

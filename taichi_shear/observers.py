@@ -22,13 +22,12 @@ from __future__ import annotations
 import numpy as np
 
 from . import measure as M
+from .measure import PROFILE_FIELDS  # noqa: F401  (re-exported: tests and examples read it here)
 from .snapshot import Snapshot
 from .units import SPHERE_VOLUME
 
 SERIES = ("step", "time", "T", "p_bottom", "p_top", "s_bottom", "s_top", "trapped_bottom",
           "trapped_top")
-PROFILE_FIELDS = ("nu", "u", "T", "sigma_yy", "s", "sigma_yy_kinetic", "sigma_yy_contact",
-                  "s_kinetic", "s_contact")
 HISTORY_SCALARS = ("step", "time", "samples", "slip_bottom", "slip_top", "nu_core")
 """Per history row: the window's end (step, time), its profile samples, the slips of its mean u
 profile and its core volume fraction (:func:`core_volume_fraction`)."""
@@ -171,7 +170,7 @@ class Measurements:
         """Copy the device's pending rows out and record them, in order (a no-op without)."""
         if self.dev is None or not self.pending:
             return
-        from .device_measure import PROFILE_ROWS, ROW_STEPS, ROW_T, ROW_TRAP_BOTTOM, ROW_TRAP_TOP, ROW_WALL
+        from .device_measure import ROW_STEPS, ROW_T, ROW_TRAP_BOTTOM, ROW_TRAP_TOP, ROW_WALL
 
         rows, pending = self.pending, []
         self.pending = pending
@@ -179,7 +178,7 @@ class Measurements:
         for r, (step, time, profile, history, steps0) in enumerate(rows):
             vals = None
             if profile or history:
-                vals = dict(zip(PROFILE_ROWS, profiles[r]))
+                vals = dict(zip(PROFILE_FIELDS, profiles[r]))
                 vals["T"] = np.where(vals["nu"] > 0, vals["T"], np.nan)
             row = series[r]
             self._record(step, time, float(row[ROW_T]),
