@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-from .benchcell import PAPER_N, cell_size, make_params  # noqa: F401  (the bench's cell)
+from .benchcell import PAPER_N, REPEAT_LINE, cell_size, make_params  # noqa: F401  (the bench's cell)
 
 LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (\d+) steps/s")
 
@@ -175,9 +175,6 @@ def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
     return {label: statistics.median(r) for label, r in rates.items()}
 
 
-REPEAT_LINE = re.compile(r"repeat 1: taichi ([\d,]+) steps/s")
-
-
 def busy_comparison(args) -> dict:
     """Steps/s of one thread and of a team of ``args.threads`` on a machine kept busy by
     ``args.busy`` CPU-bound child processes: each timed in a fresh process (this bench with
@@ -310,8 +307,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device-check", action="store_true",
                     help="the GPU path's check and scaling (taichi_shear.device_bench); "
                          "implied by --arch other than cpu")
+    ap.add_argument("--scaling", action="store_true",
+                    help="steps/s and memory against N (--sizes) for taichi-shear's CPU "
+                         "configurations and LAMMPS, side by side (taichi_shear.scaling)")
+    ap.add_argument("--scaling-plot", default="docs/scaling.png",
+                    help="with --scaling: where to save the plot ('' for none)")
     ap.add_argument("--sizes", default="3132,25000,200000,1000000",
-                    help="with --device-check: the N of the scaling table (comma-separated)")
+                    help="with --device-check or --scaling: the N of the scaling table "
+                         "(comma-separated)")
     ap.add_argument("--check-steps", type=int, default=10000,
                     help="with --device-check: steps of the CPU/device agreement check")
     ap.add_argument("--check-n", type=int, default=PAPER_N,
@@ -352,6 +355,12 @@ def main(argv: list[str] | None = None) -> int:
         one, team = (statistics.median(res[t]["rates"]) for t in (1, args.threads))
         print(f"ratio team / one thread = {team / one:.2f} (target >= 0.9)")
         return 0
+    if args.scaling:
+        from .scaling import report as scaling_report
+
+        sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+        return scaling_report(sizes, args.repeats, not args.no_lammps, args.skin,
+                              args.scaling_plot or None)
     if args.device_check or args.arch != "cpu":
         from .device_bench import report
 

@@ -1,7 +1,13 @@
 """The benchmark cell (taichi-shear bench and its GPU check): the paper's cell, widened in x and
 z at its density for larger N, started as the LAMMPS peer starts."""
 
+import re
+
 PAPER_N, PAPER_LX, PAPER_LZ = 3132, 20.0, 10.0
+
+REPEAT_LINE = re.compile(r"repeat 1: taichi ([\d,]+) steps/s")
+MEMORY_LINE = re.compile(r"memory ([\d,]+) bytes a sphere")
+"""Lines of ``taichi-shear bench``'s output that its parent processes (--busy, --scaling) read."""
 
 
 def cell_size(n: int) -> tuple[float, float]:

@@ -33,6 +33,8 @@ import sys
 
 import numpy as np
 
+from taichi_shear.lammps_peer import deck_command, lammps_variables
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 DECK = os.path.join(HERE, "in.crosscheck")
 NUDGE = 1e-9
@@ -41,29 +43,6 @@ far above rounding, so the replicas' trajectories part within a few hundred coll
 
 QUANTITIES = ("T", "p_bottom", "p_top", "s_bottom", "s_top", "s/p", "slip_bottom", "slip_top",
               "trapped_bottom", "trapped_top", "nu_core")
-
-
-def lammps_variables(params, sim_contact: dict, scene, dt: float, steps: int, every: int,
-                     skin: float = 0.1) -> dict:
-    """The deck's -var values for a run of ``params`` (taichi_shear Params): taichi-shear's
-    contact law in LAMMPS's conventions (see in.crosscheck).  A wall contact's damping in
-    LAMMPS is m_eff gnl v_n with m_eff = m m_w / (m + m_w); the wall density is chosen so that
-    this equals gamma_n of wall contacts (possible while it is below 2 gamma_n of pairs)."""
-    from taichi_shear.units import SPHERE_MASS, SPHERE_VOLUME
-
-    m = SPHERE_MASS
-    g_pp, g_w = sim_contact["gamma_n"], sim_contact["gamma_n_wall"]
-    gnl = g_pp / (m / 2.0)
-    m_eff_wall = g_w / gnl
-    if not 0.0 < m_eff_wall < m:
-        raise ValueError(f"gamma_n of wall contacts ({g_w:.6g}) must lie below 2 gamma_n of pairs "
-                         f"({2 * g_pp:.6g}) for LAMMPS's single gamma_n")
-    m_wall = m * m_eff_wall / (m - m_eff_wall)
-    planes = scene.flat_wall_planes
-    return {"kn": params.contact.kn, "gnl": gnl, "wallrho": m_wall / SPHERE_VOLUME,
-            "gnw": g_w / m, "dt": dt, "skin": skin, "nrun": steps,
-            "vtop": scene.wall_speed, "every": every,
-            "ylo": planes[0].y if planes else -1e6, "yhi": planes[1].y if planes else 1e6}
 
 
 def read_wall_forces(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -152,12 +131,8 @@ def run_lammps(folder: str, state: dict, meta: dict, v0: np.ndarray, variables: 
 
     os.makedirs(folder, exist_ok=True)
     write_lammps_data(os.path.join(folder, "start.data"), dict(state, v=v0), meta)
-    cmd = ["lmp", "-in", DECK, "-log", "log.lammps", "-screen", "none",
-           "-var", "data", "start.data"]
-    for k, val in variables.items():
-        cmd += ["-var", k, format(float(val), ".17g") if isinstance(val, float) else str(val)]
-    if ranks > 1:
-        cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-np", str(ranks)] + cmd
+    cmd = deck_command(DECK, dict(variables, data="start.data"), ranks, log="log.lammps",
+                       quiet=True)
     subprocess.run(cmd, cwd=folder, check=True)
 
 
