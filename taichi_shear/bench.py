@@ -63,6 +63,18 @@ def rss_bytes() -> int:
     return 0
 
 
+def shuffle(sim, seed: int = 0) -> None:
+    """Renumber the flowing spheres in a random order (the state itself is unchanged)."""
+    import numpy as np
+
+    s = sim.snapshot()
+    n = s.n_flow
+    perm = np.random.default_rng(seed).permutation(n)
+    x, v = s.x.copy(), s.v.copy()
+    x[:n], v[:n] = x[:n][perm], v[:n][perm]
+    sim.restore(x, v, s.acc[perm], s.step, s.wall_sums, s.wall_steps)
+
+
 def simple_shear_params(cell, args, temperature: float, n: int = PAPER_N):
     """The Lees-Edwards box beside the cell: n spheres at the cell's mean volume fraction and
     e, sheared at the rate whose EKT temperature (Eq. 22) is ``temperature`` (V^2), and
@@ -283,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     # the run's own parameters, with their types and ranges taken from the schema
     for flag, name in (("--arch", "run.arch"), ("--threads", "run.threads"),
                        ("--mode", "run.mode"), ("--precision", "run.precision"),
-                       ("--skin", "run.skin")):
+                       ("--skin", "run.skin"), ("--sort-every", "run.sort_every")):
         parameter_option(ap, flag, name)
     ap.add_argument("--lammps-bench", "--lammps-dir", dest="lammps_bench", default=None,
                     metavar="PATH", help="the LAMMPS peer's bench.sh (or its folder); without "
@@ -319,6 +331,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --device-check: steps of the CPU/device agreement check")
     ap.add_argument("--check-n", type=int, default=PAPER_N,
                     help="with --device-check: flowing spheres of the agreement check's cell")
+    ap.add_argument("--shuffle", action="store_true",
+                    help="give the flowing spheres a random order first (as a long sheared run "
+                         "mixes them): with --sort-every 0 the cost of an unsorted memory")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.jit_probe:
@@ -369,8 +384,10 @@ def main(argv: list[str] | None = None) -> int:
                       args.threads, args.check_n)
     rss0, t_setup = rss_bytes(), time.perf_counter()
     sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin,
-                                 args.n))
+                                 args.n, args.sort_every))
     t_setup = time.perf_counter() - t_setup
+    if args.shuffle:
+        shuffle(sim)
     per_sphere = (rss_bytes() - rss0) / len(sim.scene.x)
     lx, lz = cell_size(args.n)
     print(f"cell: N = {sim.scene.n_flow} flowing + {sim.scene.n_wall} wall spheres, "

@@ -18,8 +18,9 @@ def cell_size(n: int) -> tuple[float, float]:
 
 
 def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
-                n: int = PAPER_N):
-    """Validated Params of the benchmark cell with n flowing spheres (e = 0.7, kn = 2e5)."""
+                n: int = PAPER_N, sort_every: int = -1):
+    """Validated Params of the benchmark cell with n flowing spheres (e = 0.7, kn = 2e5);
+    ``sort_every``: run.sort_every (-1: the default, automatic)."""
     from .params import Params
 
     lx, lz = cell_size(n)
@@ -30,6 +31,7 @@ def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
                   "init_fluct": 0.1, "seed": 12345, "placement": "lattice"},
         "contact": {"kn": 2e5, "e": 0.7},
         "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
-                "skin": skin, "progress": False, "steps_per_launch": 1000},
+                "skin": skin, "progress": False, "steps_per_launch": 1000,
+                "sort_every": sort_every},
     })
     return p.validate()

@@ -83,6 +83,7 @@ class DeviceSampler:
         self.res_count = ti.field(ti.i64, ())
         self.res_steps = ti.field(ti.i64, ())
         self.trap_since.fill(-1)
+        self._order = engine.order  # the engine's slot order the trapping fields are in
 
     # ------------------------------------------------------------------ helpers
     @ti.func
@@ -253,6 +254,8 @@ class DeviceSampler:
     # ------------------------------------------------------------------ host side
     def sample(self, row: int, step: int, slices: bool) -> None:
         """Fill buffer row ``row`` at this step boundary (the profile row too if ``slices``)."""
+        if self.eng.order is not self._order:  # the engine sorted its spheres since the last row
+            self.load_trapping(**self.trapping())
         self._series_row(row, step)
         if slices:
             self._profile_row(row)
@@ -266,21 +269,26 @@ class DeviceSampler:
 
     def trapping(self) -> dict:
         """The trapping state: trap_since, trap_wall (per flowing sphere), the finished
-        trappings' count and summed steps."""
+        trappings' count and summed steps; per sphere in id order."""
         n = self.n_flow
-        return {"trap_since": self.trap_since.to_numpy()[:n].astype(np.int64),
-                "trap_wall": self.trap_wall.to_numpy()[:n].astype(np.int64),
+        since, wall = (np.empty(n, dtype=np.int64) for _ in range(2))
+        since[self._order] = self.trap_since.to_numpy()[:n]
+        wall[self._order] = self.trap_wall.to_numpy()[:n]
+        return {"trap_since": since, "trap_wall": wall,
                 "residence_count": int(self.res_count[None]),
                 "residence_steps": int(self.res_steps[None])}
 
-    def load_trapping(self, since: np.ndarray, wall: np.ndarray, count: int, steps: int) -> None:
-        """Restore the trapping state (a checkpoint's)."""
-        pad = self.trap_since.shape[0]
+    def load_trapping(self, trap_since: np.ndarray, trap_wall: np.ndarray, residence_count: int,
+                      residence_steps: int) -> None:
+        """Restore the trapping state (per sphere in id order: a checkpoint's), in the
+        engine's current slot order."""
+        pad, n = self.trap_since.shape[0], len(trap_since)
+        self._order = self.eng.order
         s = np.full(pad, -1, dtype=np.int64)
-        s[: len(since)] = since
+        s[:n] = np.asarray(trap_since)[self._order]
         w = np.zeros(pad, dtype=np.int32)
-        w[: len(wall)] = wall
+        w[:n] = np.asarray(trap_wall)[self._order]
         self.trap_since.from_numpy(s)
         self.trap_wall.from_numpy(w)
-        self.res_count[None] = int(count)
-        self.res_steps[None] = int(steps)
+        self.res_count[None] = int(residence_count)
+        self.res_steps[None] = int(residence_steps)

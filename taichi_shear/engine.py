@@ -55,6 +55,7 @@ from .contact import SPHERE_MASS
 from .forces import ForceAssembly
 from .integrate import Integrator
 from .neighbors import ListLifecycle, reference_shear  # noqa: F401  (re-exported)
+from .ordering import SphereOrder
 from .space import EngineSpace
 from .state import (  # noqa: F401  (re-exported: the driver and the tests read them here)
     ERR_FAST,
@@ -78,7 +79,7 @@ QUIET_PATH = True  # False: every sphere's drift takes the full update (a refere
 
 
 @ti.data_oriented
-class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle, Team):
+class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, ListLifecycle, Team):
     """One simulation's engine: its parts (state.py, forces.py, integrate.py, the list's
     lifecycle in neighbors.py, team.py) and, here, the schedules that put them together: the
     serial mode's persistent kernel (one thread or a team) and the parallel mode's loops.
@@ -136,6 +137,7 @@ class Engine(EngineState, EngineSpace, ForceAssembly, Integrator, ListLifecycle,
         self.row_capacity = row_capacity
         # the parts' fields, each allocated by its part
         self._alloc_state(scene, dtype)
+        self._alloc_order()
         self._alloc_space(scene)
         self._alloc_list(scene, row_capacity)
         self._alloc_team_buffers(dtype)

@@ -322,19 +322,20 @@ class ListLifecycle:
             self.pair_lo[k] = ti.cast(ti.cast(n, ti.i64) * ti.min(k, m) // m, ti.i32)
 
     def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
-        """(i, j) of the neighbour list, each flowing pair once (j > i) plus the wall partners."""
+        """(i, j) of the neighbour list, each flowing pair once plus the wall partners, as
+        sphere ids (ordering.SphereOrder)."""
         nl = self.nl
         if self.mode == "serial":
             n = int(nl.n_pairs[None])
             pi, pj = np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int32)
             if n:
                 self._copy_pairs(n, pi, pj)
-            return pi.astype(np.int64), pj.astype(np.int64)
+            return self.id_of(pi), self.id_of(pj)
         count, nbr = nl.count.to_numpy()[: self.n_flow], nl.nbr.to_numpy()[: self.n_flow]
         i = np.repeat(np.arange(self.n_flow), count)
         j = nbr[np.arange(nbr.shape[1])[None, :] < count[:, None]]
         keep = j > i
-        return i[keep], j[keep]
+        return self.id_of(i[keep]), self.id_of(j[keep])
 
     @ti.kernel
     def _copy_pairs(self, n: ti.i32, out_i: ti.types.ndarray(), out_j: ti.types.ndarray()):

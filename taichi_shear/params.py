@@ -249,6 +249,10 @@ class RunParams:
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                               doc="overlap guard: a larger overlap stops the run")
     steps_per_launch: int = spec(1000, int, lo=1, hi=10**6, doc="steps per kernel launch (serial)")
+    sort_every: int = spec(-1, int, lo=-1, hi=10**9,
+                           doc="steps between spatial sorts of the spheres in memory (0: never; "
+                               "-1: auto, every 20,000 steps from N = 20,000 up); a sort "
+                               "changes the trajectory only by the order of the force sums")
     progress: bool = spec(True, bool, doc="show a progress line on stderr")
     out: str = spec("runs/shear", str, doc="output folder")
     slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the profiles across 0 <= y <= H")
@@ -323,7 +327,8 @@ SCENE_KIND_FIELDS = {
 from its default is an error, never silently ignored."""
 
 RUN_SECTIONS = {
-    "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "steps_per_launch"),
+    "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "steps_per_launch",
+                   "sort_every"),
     "backend": ("arch", "precision", "threads", "team_watch", "mode"),
     "output": ("out", "progress", "slices", "series_every", "profile_every", "sample_from",
                "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",
@@ -350,6 +355,15 @@ class Params:
     def time_step(self) -> float:
         """dt (d/V): run.dt if set, else t_c / run.steps_per_contact."""
         return self.run.dt if self.run.dt > 0 else self.contact.contact_time() / self.run.steps_per_contact
+
+    def resolved_sort_every(self) -> int:
+        """Steps between spatial sorts (0: never): run.sort_every, with -1 (auto) resolved by
+        the scene's N (ordering.AUTO_SORT_MIN_N, ordering.AUTO_SORT_EVERY)."""
+        from .ordering import AUTO_SORT_EVERY, AUTO_SORT_MIN_N
+
+        if self.run.sort_every >= 0:
+            return self.run.sort_every
+        return AUTO_SORT_EVERY if self.scene.n >= AUTO_SORT_MIN_N else 0
 
     def resolved_mode(self) -> str:
         if self.run.mode != "auto":
@@ -515,6 +529,7 @@ class Params:
 
 RESUME_SAFE = frozenset({
     "run.steps", "run.average_steps", "run.threads", "run.team_watch", "run.steps_per_launch",
+    "run.sort_every",
     "run.progress",
     "run.out", "run.checkpoint_every", "run.snapshot_every", "run.live", "run.movie_every",
     "run.movie_view", "run.movie_color", "run.movie_width", "run.movie_height",
@@ -526,7 +541,7 @@ trajectory or the measurements' layout and must equal the checkpoint's."""
 
 LEGACY_DEFAULTS = {
     "scene.placement": "lattice", "scene.init": "rest", "run.history_window": 0,
-    "run.steady_slip_drift": None, "run.steady_nu_drift": None,
+    "run.steady_slip_drift": None, "run.steady_nu_drift": None, "run.sort_every": 0,
 }
 """What a saved run made before these parameters existed had in effect: the lattice start and
 the start at rest (the defaults until random placement and the linear start replaced them),

@@ -133,7 +133,8 @@ class Job:
         sim = self.sim
         snap = sim.snapshot()
         arrays = sim.state_arrays(snap)
-        arrays.update(wall_force=snap.wall_sums, wall_steps=snap.wall_steps)
+        arrays.update(wall_force=snap.wall_sums, wall_steps=snap.wall_steps,
+                      order=sim.engine.order)
         if self.meas:
             arrays.update({"m_" + k: v for k, v in self.meas.state().items()})
         meta = sim.meta()
@@ -147,7 +148,7 @@ class Job:
         state, meta = io.read_state(path)
         check_checkpoint(path, state, meta, self.sim, self.meas)
         self.sim.restore(state["x"], state["v"], state["acc"], int(state["step"]),
-                         state["wall_force"], int(state["wall_steps"]))
+                         state["wall_force"], int(state["wall_steps"]), state.get("order"))
         self.phase = meta.get("phase", self.phase)
         if self.meas:
             self.meas.load_state({k[2:]: v for k, v in state.items() if k.startswith("m_")})
@@ -345,6 +346,9 @@ def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) 
                                 f"this scene's ({sc.n_flow})")
     if int(state["step"]) < 0 or int(state["wall_steps"]) < 0:
         raise io.StateFileError(f"{path}: negative step count")
+    if "order" in state and not np.array_equal(np.sort(state["order"]), np.arange(sc.n_flow)):
+        raise io.StateFileError(f"{path}: its order (the spheres' order in memory) is not a "
+                                f"permutation of the {sc.n_flow} flowing spheres")
     if meas is not None:
         fresh = meas.state()
         wanted = {k for k in fresh if k not in OPTIONAL_MEASUREMENT_KEYS

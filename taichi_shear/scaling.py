@@ -6,9 +6,11 @@ For each N of ``--sizes`` the cell is the paper's, widened in x and z at its den
 times, in turn:
 
 * taichi-shear in a fresh process per configuration (Taichi's thread count is fixed per
-  process): the serial mode on one thread, its team of two, and the parallel mode (the GPU path)
-  on two threads; each starts from the bench's lattice and runs ``steps(N)`` untimed steps,
-  then ``steps(N)`` timed ones (``taichi-shear bench --n N --repeats 1`` underneath);
+  process): the serial mode on one thread, its team of two, the parallel mode (the GPU path)
+  on two threads, and one thread with the spheres in a random order in memory and never sorted
+  (what a long sheared run reaches without the spatial sort); each starts from the bench's
+  lattice (re-sorted in memory at step 0 from N = 20,000 up) and runs ``steps(N)`` untimed
+  steps, then ``steps(N)`` timed ones (``taichi-shear bench --n N --repeats 1`` underneath);
 * LAMMPS from the state of this process's own copy of the cell after the same untimed steps
   (taichi_shear.lammps_peer: the data file ``taichi-shear export`` writes and the lean deck), on
   1 and 2 MPI ranks, 100 untimed steps and then ``steps(N)`` timed ones.
@@ -35,8 +37,17 @@ TARGET_PARTICLE_STEPS = 4e8
 next to a launch (~0.1 ms) and a list build, short enough for several rounds at N = 10^6."""
 MIN_STEPS, MAX_STEPS = 200, 20000
 LAMMPS_EQUIL = 100
-CONFIGS = (("serial", 1), ("serial", 2), ("parallel", 2))
-"""(mode, threads) of the timed taichi-shear configurations."""
+LAMMPS_SKIN = 0.1
+"""LAMMPS's neighbour skin (d): the peer's fastest setting on this cell (its bench.sh)."""
+CONFIGS = (
+    ("taichi-shear serial, 1 thread", "serial", 1, ()),
+    ("taichi-shear serial, team of 2", "serial", 2, ()),
+    ("taichi-shear parallel, 2 threads", "parallel", 2, ()),
+    ("taichi-shear serial, 1 thread, spheres shuffled, never sorted", "serial", 1,
+     ("--shuffle", "--sort-every", "0")),
+)
+"""(label, mode, threads, extra bench flags) of the timed taichi-shear configurations: the
+last one is the memory order a long run would reach without the spatial sort."""
 
 LAMMPS_MEMORY = re.compile(r"Per MPI rank memory allocation \(min/avg/max\) = "
                            r"[\d.]+ \| ([\d.]+) \| [\d.]+ Mbytes")
@@ -47,12 +58,13 @@ def steps_for(n: int) -> int:
     return int(min(MAX_STEPS, max(MIN_STEPS, TARGET_PARTICLE_STEPS / n)))
 
 
-def time_taichi(n: int, mode: str, threads: int, steps: int, skin: float) -> tuple[float, float]:
+def time_taichi(n: int, mode: str, threads: int, extra: tuple, steps: int,
+                skin: float) -> tuple[float, float]:
     """(steps/s, resident bytes per sphere) of one configuration, in a fresh process."""
     cmd = [sys.executable, "-m", "taichi_shear.bench", "--no-lammps", "--no-jit", "--no-launch",
            "--no-render", "--no-measure", "--n", str(n), "--mode", mode, "--threads",
            str(threads), "--skin", str(skin), "--steps", str(steps), "--equil", str(steps),
-           "--repeats", "1"]
+           "--repeats", "1", *extra]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     rate, mem = REPEAT_LINE.search(r.stdout), MEMORY_LINE.search(r.stdout)
     if not rate:
@@ -82,13 +94,13 @@ def measure(n: int, repeats: int, lammps: bool, skin: float, work: str) -> dict:
     from .simulation import Simulation
 
     steps = steps_for(n)
-    out = {f"taichi-shear {mode}, {t} thread(s)": {"rates": [], "bytes": float("nan"),
-                                                  "config": (mode, t)} for mode, t in CONFIGS}
+    out = {label: {"rates": [], "bytes": float("nan"), "config": (mode, t, extra)}
+           for label, mode, t, extra in CONFIGS}
     files = None
     if lammps:
         sim = Simulation(make_params("cpu", 1, "serial", "f64", skin, n))
         sim.run(steps)
-        files = write_bench_files(sim, os.path.join(work, f"n{n}"), skin)
+        files = write_bench_files(sim, os.path.join(work, f"n{n}"), LAMMPS_SKIN)
         n_all = len(sim.scene.x)
         del sim
         for ranks in (1, 2):

@@ -112,6 +112,8 @@ class Simulation:
         self.row_capacity = 48
         self.team = r.threads if self.mode == "serial" else 1
         self.team_losses = 0  # launches in a row in which the team was slower than one thread
+        self.sort_every = params.resolved_sort_every()
+        self._sorted_at: int | None = None  # the step of the last spatial sort
         self.engine = self._new_engine(self.row_capacity)
         self.engine.load(self.scene.x, self.scene.v)
         t0 = time.perf_counter()
@@ -185,11 +187,15 @@ class Simulation:
         self._raise_on_guard()
 
     def restore(self, x: np.ndarray, v: np.ndarray, acc: np.ndarray, step: int,
-                wall_force: np.ndarray | None = None, wall_steps: int = 0) -> None:
+                wall_force: np.ndarray | None = None, wall_steps: int = 0,
+                order: np.ndarray | None = None) -> None:
         """Continue from a checkpointed step boundary: the state exactly as saved (the
         accelerations are not recomputed) and a fresh neighbour list.  The forces do not depend
-        on when the list was built, so the run goes on bit for bit as if never interrupted."""
+        on when the list was built, so the run goes on bit for bit as if never interrupted.
+        ``order``: the spheres' order in memory at the checkpoint (the engine's ``order``; None:
+        their ids' order), so that the force sums keep their order too."""
         eng = self.engine
+        eng.set_order(order)
         eng.load(np.asarray(x), np.asarray(v), np.asarray(acc))
         eng.steps[None] = int(step)
         eng.rebuild()
@@ -256,9 +262,10 @@ class Simulation:
         target = self.step + steps
         progress = Progress(self, target) if self.params.run.progress else None
         while self.step < target:
+            self._sort_if_due()
             self.engine.keep_good()
             chunk = min(self.params.run.steps_per_launch, target - self.step,
-                        self._steps_to_trigger())
+                        self._steps_to_trigger(), self._steps_to_sort())
             t0 = time.perf_counter()
             done = self.engine.advance(chunk)
             launch_s = time.perf_counter() - t0
@@ -285,6 +292,20 @@ class Simulation:
         if progress:
             progress.close()
         return self.timing_summary()
+
+    def _steps_to_sort(self) -> int:
+        """Steps to the next multiple of the sort interval (launches end there)."""
+        every = self.sort_every
+        return every - self.step % every if every else 10**18
+
+    def _sort_if_due(self) -> None:
+        """Sort the spheres in memory (ordering.SphereOrder) at each multiple of the sort
+        interval, once, before the launch that starts there: a resumed run sorts at the same
+        steps as an uninterrupted one."""
+        step = self.step
+        if self.sort_every and step % self.sort_every == 0 and self._sorted_at != step:
+            self.engine.sort_spheres()
+            self._sorted_at = step
 
     def _raise_on_guard(self) -> None:
         code = self.engine.status_code()

@@ -116,14 +116,20 @@ class EngineState:
 
     def good_state(self) -> dict:
         """The state saved by the last :meth:`keep_good` as NumPy arrays."""
-        return {"x": self.x_good.to_numpy()[: self.n_all].astype(np.float64),
-                "v": self.v_good.to_numpy()[: self.n_all].astype(np.float64),
-                "acc": self.acc_good.to_numpy()[: self.n_flow].astype(np.float64),
+        return {"x": self.to_ids(self.x_good.to_numpy()[: self.n_all].astype(np.float64)),
+                "v": self.to_ids(self.v_good.to_numpy()[: self.n_all].astype(np.float64)),
+                "acc": self.to_ids(self.acc_good.to_numpy()[: self.n_flow].astype(np.float64)),
                 "step": int(self.steps_good[None]),
                 "wall_force": self.wall_good.to_numpy().astype(np.float64)}
 
     def load(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None" = None) -> None:
-        """Copy positions and velocities (n_all, 3) (and optionally accelerations) in."""
+        """Copy positions and velocities (n_all, 3) (and optionally accelerations) in, each
+        sphere in its slot (ordering.SphereOrder: rows are in id order)."""
+        self._load_slots(self.to_slots(np.asarray(x)), self.to_slots(np.asarray(v)),
+                         None if acc is None else self.to_slots(np.asarray(acc)))
+
+    def _load_slots(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None") -> None:
+        """Copy rows already in slot order in."""
         self.x.from_numpy(_padded(x, self.x.shape[0], self.dtype))
         self.v.from_numpy(_padded(v, self.v.shape[0], self.dtype))
         if acc is not None:
@@ -162,17 +168,20 @@ class EngineState:
         return out.astype(np.float64, copy=False)
 
     def positions(self) -> np.ndarray:
-        return self._vectors(self.x, self.n_all)
+        """Positions (n_all, 3) in id order (d)."""
+        return self.to_ids(self._vectors(self.x, self.n_all))
 
     def velocities(self) -> np.ndarray:
-        return self._vectors(self.v, self.n_all)
+        """Velocities (n_all, 3) in id order (V)."""
+        return self.to_ids(self._vectors(self.v, self.n_all))
 
     def accelerations(self) -> np.ndarray:
-        return self._vectors(self.acc, self.n_flow)
+        """Accelerations (n_flow, 3) of the flowing spheres in id order."""
+        return self.to_ids(self._vectors(self.acc, self.n_flow))
 
     def forces(self) -> np.ndarray:
-        """Contact forces (n_flow, 3) of the last force evaluation."""
-        return self._vectors(self.frc, self.n_flow)
+        """Contact forces (n_flow, 3) of the last force evaluation, in id order."""
+        return self.to_ids(self._vectors(self.frc, self.n_flow))
 
     # ------------------------------------------------------------------ the driver's view
     def step_count(self) -> int:
@@ -184,8 +193,9 @@ class EngineState:
         return int(self.status[None])
 
     def failure(self) -> tuple[int, int, float]:
-        """(status code, sphere, value) of the guard that fired."""
-        return int(self.status[None]), int(self.err_index[None]), float(self.err_value[None])
+        """(status code, sphere id, value) of the guard that fired."""
+        return (int(self.status[None]), int(self.id_of(int(self.err_index[None]))),
+                float(self.err_value[None]))
 
     def clear_status(self) -> None:
         """Back to OK (after the driver has handled an overflow)."""
@@ -197,7 +207,8 @@ class EngineState:
         good state, ``now`` (the same keys and ``wall``) its current one if given (else the good
         one), with other's list-build count and wall-sum start.  Taichi compiles an engine's
         kernels for its own fields, so a new list capacity means a new engine; this is the one
-        place its state moves across."""
+        place its state moves across (in other's slot order)."""
+        self.set_order(other.order)
         self.load(state["x"], state["v"], state["acc"])
         self.steps[None] = state["step"]
         self.nl.builds[None] = other.nl.builds[None]

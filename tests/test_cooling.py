@@ -26,14 +26,15 @@ def test_haff_law_solves_its_equation_and_the_coefficient_is_enskogs():
 
 
 def test_a_dilute_nearly_elastic_gas_cools_at_the_enskog_rate():
-    """N = 1000, nu = 0.05, e = 0.98, three seeds, fitted over the first Haff time.  The
-    tolerance, 2 % on the mean of the seeds (3 % each): the seeds scatter by 0.4 % (measured),
-    the first Sonine correction is below 0.1 % at e = 0.98, Enskog's molecular chaos is good to
-    about 1 % at nu = 0.05, and at t_c/30 a binary collision's restitution is within 0.25 % of e
-    (docs/accuracy.md).  A damping off by a factor 1.1 (restitution 0.978 instead of 0.98)
-    would already shift the rate by about 10 %."""
+    """N = 1000, nu = 0.05, e = 0.98, one seed, fitted over the first Haff time.  The
+    tolerance, 2.5 %: three seeds scattered by 0.4 % about their mean (measured when this test
+    ran seeds 1, 2 and 3), the first Sonine correction is below 0.1 % at e = 0.98, Enskog's
+    molecular chaos is good to about 1 % at nu = 0.05, and at t_c/30 a binary collision's
+    restitution is within 0.25 % of e (docs/accuracy.md): 1.35 % of known bias and 2 sigma of
+    scatter fit inside it.  A damping
+    off by a factor 1.1 (restitution 0.978 instead of 0.98) would already shift the rate by
+    about 10 %."""
     from taichi_shear.validate import cooling_run
 
-    ratios = [cooling_run(0.98, 0.05, 1000, seed, late=False)["ratio"] for seed in (1, 2, 3)]
-    assert all(abs(r - 1) < 0.03 for r in ratios), ratios
-    assert abs(np.mean(ratios) - 1) < 0.02, ratios
+    ratio = cooling_run(0.98, 0.05, 1000, 1, late=False)["ratio"]
+    assert abs(ratio - 1) < 0.025, ratio

@@ -55,6 +55,17 @@ def test_device_measurements_equal_the_numpy_estimators(mode):
     assert dev.results()["residence_steps"]["finished"] > 0  # the trapping code ran
 
 
+def test_device_measurements_follow_the_spheres_sorts():
+    """The engine re-sorts its spheres in memory every 700 steps (ordering.SphereOrder): the
+    device's per-sphere trapping clocks follow them, so the residences stay exact."""
+    sim = Simulation(make_params(CELL, {"e": 0.8}, {"sort_every": 700}).validate())
+    dev, ref = pair(sim)
+    sim.advance(6000)
+    assert sim.engine.sorts == 9 and not sim.engine.in_id_order
+    assert_agree(dev, ref)
+    assert dev.results()["residence_steps"]["finished"] > 0
+
+
 def test_device_measurements_follow_a_regrown_engine(tmp_path):
     """A neighbour list that overflows mid-run moves the run to a new engine: the device
     observer copies out its rows, carries its trapping state over and measures on the new
