@@ -16,7 +16,12 @@ One step (velocity Verlet; the dashpot sees the predicted velocity v_pred = v + 
    u_ref itself does to a pair.  Rigid walls then do not age the list, and in a shear cell it
    lasts ~4x longer than with max_i |v_i| (conservative: never late).
 3. forces, every flowing sphere: F(x, v_pred) with v_pred = v + dt/2 a_old;
-   guard: an overlap beyond ``max_overlap``.
+   guard: an overlap beyond ``max_overlap``.  In the serial mode a listed pair is skipped
+   while it provably cannot touch: the list sums, drift by drift, a bound on how much any
+   listed pair's separation can shrink (``closing_step``); a pair found apart by g at a check
+   is not looked at again until that sum has grown by g.  A skipped pair's force is zero, so
+   the trajectory is bit for bit the one that checks every pair (tests/test_pair_skip.py);
+   between list builds nearly every pair is skipped.
 4. kick, every flowing sphere: a <- F/m;  v <- v + dt/2 a.  Within a launch this kick is fused
    with the next step's drift (one pass over the spheres); the last kick closes the launch, so
    between launches the state is at a step boundary.

@@ -164,15 +164,30 @@ class ForceAssembly:
         self.frc[i] = f
 
     @ti.func
+    def listed_pair_force(self, p, t):
+        """The force of listed pair p (half list, team member t's buffers), skipped while the
+        pair provably cannot touch: its separation at its last check, less the closing travel
+        since (neighbors.closing_step), is still above contact.  Contact forces of the pairs
+        that are checked are the same as without the skip, and a skipped pair's force is
+        zero, so the trajectory is bit for bit the same."""
+        c = self.closing[None]
+        if ti.static(not self.pair_skip) or c >= self.nl.pair_arm[p]:
+            i, j = self.nl.pair_i[p], self.nl.pair_j[p]
+            xi = self.x[i]
+            r2 = self.pair_displacement(xi, self.x[j], t).norm_sqr()
+            if r2 < self.sigma * self.sigma:
+                self.pair_force(i, j, xi, True, t)
+            elif ti.static(self.pair_skip):
+                self.nl.pair_arm[p] = c + (ti.sqrt(ti.cast(r2, ti.f64)) - self.sigma)
+
+    @ti.func
     def forces_serial(self):
         """Half list, pair by pair in (i, j) order: the same summation order as the rows."""
         for p in range(self.nl.n_pairs[None]):
-            i = self.nl.pair_i[p]
-            self.pair_force(i, self.nl.pair_j[p], self.x[i], True, 0)
+            self.listed_pair_force(p, 0)
 
     @ti.func
     def forces_member(self, t):
         """Team member t's run of the pairs, into its own buffers."""
         for p in range(self.pair_lo[t], self.pair_lo[t + 1]):
-            i = self.nl.pair_i[p]
-            self.pair_force(i, self.nl.pair_j[p], self.x[i], True, t)
+            self.listed_pair_force(p, t)

@@ -25,6 +25,17 @@ import taichi as ti
 from .space import displacement, displacement_np
 from .state import OVERFLOW
 
+PAIR_SKIP = True
+"""Skip a listed pair's distance check while it provably cannot touch (``pair_arm``; False: check
+every pair every step, the reference the tests compare with)."""
+CLOSING_SCALE = 1.0
+"""Factor on the bound of how fast listed pairs close in (1: the proven bound; the tests weaken
+it to show that they catch a missed contact)."""
+ROUNDING_ULPS = 4.0
+"""Rounding allowance of the closing bound, in units of the precision's epsilon times the cell's
+largest coordinate: a stored coordinate moves by dt v plus up to half an ulp a drift, and a
+pair's separation is the difference of two of them."""
+
 
 @ti.data_oriented
 class NeighborList:
@@ -76,6 +87,10 @@ class NeighborList:
         npair = max(1, n_flow * row_capacity) if half else 1
         self.pair_i = ti.field(ti.i32, npair)
         self.pair_j = ti.field(ti.i32, npair)
+        # the closing travel (Engine.closing) from which pair p may touch: 0 right after a
+        # build (every pair checked at the first forces), then the travel at its last check
+        # plus its gap then
+        self.pair_arm = ti.field(ti.f64, npair)
         self.n_pairs = ti.field(ti.i32, ())
         self.need_row = ti.field(ti.i32, ())  # longest row the last build needed
         self.builds = ti.field(ti.i32, ())
@@ -209,6 +224,7 @@ class NeighborList:
             for m in range(self.count[i]):
                 self.pair_i[p] = i
                 self.pair_j[p] = self.nbr[i, m]
+                self.pair_arm[p] = 0.0
                 p += 1
         return p
 
@@ -262,6 +278,12 @@ class ListLifecycle:
         # dt max_i |v_i - u_ref(y_i)| (d), the bound of age_list
         self.since_build = ti.field(ti.i32, ())
         self.list_travel = ti.field(ti.f64, ())
+        # the closing travel: the sum over the drifts since the build of a bound on how much
+        # any listed pair's separation can shrink in one drift (d; age_list)
+        self.closing = ti.field(ti.f64, ())
+        self.pair_skip = PAIR_SKIP
+        eps = float(np.finfo(np.float64 if self.dtype == ti.f64 else np.float32).eps)
+        self.closing_round = ROUNDING_ULPS * eps * (max(scene.box) + abs(scene.y_lo))
         self.ref_u0, self.ref_y0, self.ref_rate = reference_shear(scene)
         self.nl = NeighborList(self.n_flow, self.n_all, scene.box, scene.y_lo, 1.0 + self.skin,
                                self.periodic_y, row_capacity, half=(self.mode == "serial"),
@@ -281,9 +303,22 @@ class ListLifecycle:
         end).  With a = 0 this is the usual rule S < skin / 2."""
         self.since_build[None] += 1
         self.list_travel[None] += self.dt * ti.sqrt(w2max)
+        self.closing[None] += CLOSING_SCALE * self.closing_step(w2max)
         at = ti.abs(self.ref_rate) * self.dt * ti.cast(self.since_build[None], ti.f64)
         left = self.nl.r_list * (1.0 - at) - 2.0 * self.list_travel[None] * (1.0 + at)
         return 1 if left <= self.sigma else 0
+
+    @ti.func
+    def closing_step(self, w2max):
+        """How much a listed pair's separation can shrink in the drift just made (d), w2max
+        being its largest |v_i - u_ref(y_i)|^2: the drift moves the pair by dt (v_i - v_j) =
+        dt (w_i - w_j) + dt a (y_i - y_j) x, with |w_i - w_j| <= 2 max|w| and, for a pair in
+        the list, |y_i - y_j| <= r_list + skin (its y separation at the build, below r_list,
+        plus at most 2 S <= skin since; the reference flow moves along x only); plus the
+        drifts' rounding (ROUNDING_ULPS)."""
+        return (self.dt * (2.0 * ti.sqrt(w2max) + ti.abs(self.ref_rate) * (self.nl.r_list
+                                                                             + self.skin))
+                + self.closing_round)
 
     @ti.func
     def rebuild_body(self):
@@ -304,6 +339,7 @@ class ListLifecycle:
         self.nl.reset_needs()
         self.since_build[None] = 0
         self.list_travel[None] = 0.0
+        self.closing[None] = 0.0
         for c in range(self.nl.ncell):
             self.nl.cell_count[c] = 0
         for i in range(self.n_all):

@@ -109,3 +109,12 @@ def test_short_run_agrees_with_lammps(tmp_path):
     for k in ("T", "p_bottom", "p_top"):
         a, b = rows[k]["taichi_shear"], rows[k]["lammps"]
         assert abs(a - b) <= 0.01 * abs(a), (k, a, b)
+    # a rerun of a finished replica reads both codes' saved results: the same rows without
+    # running either code again (LAMMPS's dump is gone)
+    os.remove(out / "replica_0" / "flow.dump")
+    assert cc.main([state, "--steps", "600", "--every", "100", "--replicas", "1",
+                    "--ranks", "1", "--dashpot", "half_step", "--out", str(out)]) == 0
+    again = {r["quantity"]: r for r in json.load(open(out / "crosscheck.json"))["rows"]}
+    for k in ("T", "p_bottom", "s/p", "nu_core"):
+        assert again[k]["taichi_shear"] == rows[k]["taichi_shear"]
+        assert again[k]["lammps"] == rows[k]["lammps"]

@@ -136,6 +136,41 @@ def run_lammps(folder: str, state: dict, meta: dict, v0: np.ndarray, variables: 
     subprocess.run(cmd, cwd=folder, check=True)
 
 
+def cached(folder: str, name: str, key: dict) -> dict | None:
+    """A replica's measured results saved by :func:`save_cached` for the same ``key`` (state,
+    steps, intervals, replica), else None: a cross-check stopped part-way goes on where it was."""
+    path = os.path.join(folder, name)
+    if not os.path.exists(path):
+        return None
+    with open(path) as fh:
+        saved = json.load(fh)
+    if saved.get("key") != key:
+        return None
+    res = saved["results"]
+    res["profile"] = {k: np.asarray(v, float) for k, v in res["profile"].items()}
+    return res
+
+
+def save_cached(folder: str, name: str, key: dict, res: dict) -> None:
+    """The scalars and the profile of a replica's Measurements.results(), with ``key``."""
+    keep = {k: res[k] for k in QUANTITIES if k in res and k != "s/p" and k != "nu_core"}
+    keep.update(s_bottom=res["s_bottom"], s_top=res["s_top"], p_bottom=res["p_bottom"],
+                p_top=res["p_top"])
+    keep["profile"] = {k: np.asarray(v, float).tolist() for k, v in res["profile"].items()
+                       if np.ndim(v) == 1}
+    with open(os.path.join(folder, name), "w") as fh:
+        json.dump({"key": key, "results": keep}, fh, default=float)
+
+
+def lammps_finished(folder: str) -> bool:
+    """Whether LAMMPS ran to its end in ``folder`` (its log's closing "Total wall time")."""
+    log = os.path.join(folder, "log.lammps")
+    if not (os.path.exists(log) and os.path.exists(os.path.join(folder, "flow.dump"))):
+        return False
+    with open(log) as fh:
+        return "Total wall time" in fh.read()
+
+
 def compare(ours: list[dict], theirs: list[dict]) -> list[dict]:
     """Per quantity: both codes' replica means, their standard errors and the difference in
     units of the combined error."""
@@ -216,22 +251,33 @@ def main(argv=None) -> int:
         if k:
             rng = np.random.default_rng(k)
             v0[:n_flow] *= 1.0 + NUDGE * rng.standard_normal((n_flow, 3))
-        res, _ = run_ours(Params.from_saved(meta["params"]).validate(), state, v0, args.steps,
-                          args.every, args.slices, args.dashpot)
+        folder = os.path.join(args.out, f"replica_{k}")
+        os.makedirs(folder, exist_ok=True)
+        key = {"state": os.path.abspath(args.state), "steps": args.steps, "every": args.every,
+               "slices": args.slices, "dashpot": args.dashpot, "replica": k, "nudge": NUDGE}
+        res = cached(folder, "ours.json", key)
+        if res is None:
+            res, _ = run_ours(Params.from_saved(meta["params"]).validate(), state, v0,
+                              args.steps, args.every, args.slices, args.dashpot)
+            save_cached(folder, "ours.json", key, res)
         raw_ours.append(res["profile"])
         ours.append(summarize(res))
-        folder = os.path.join(args.out, f"replica_{k}")
-        run_lammps(folder, state, meta, v0, variables, args.ranks)
-        meas = Measurements(None, args.slices, args.every, args.every,
-                            int(state["step"]) + args.steps // 2, scene=scene,
-                            contact=params.contact)
-        for snap in lammps_snapshots(folder, walls, int(state["step"]), contact["dt"],
-                                     args.every, scene.box[0]):
-            meas.sample(snap)
-        lres = meas.results()
+        lres = cached(folder, "lammps.json", key)
+        if lres is None:
+            if not lammps_finished(folder):
+                run_lammps(folder, state, meta, v0, variables, args.ranks)
+            meas = Measurements(None, args.slices, args.every, args.every,
+                                int(state["step"]) + args.steps // 2, scene=scene,
+                                contact=params.contact)
+            for snap in lammps_snapshots(folder, walls, int(state["step"]), contact["dt"],
+                                         args.every, scene.box[0]):
+                meas.sample(snap)
+            lres = meas.results()
+            save_cached(folder, "lammps.json", key, lres)
         raw_theirs.append(lres["profile"])
         theirs.append(summarize(lres))
-        print(f"replica {k}: T {ours[-1]['T']:.4e} (taichi-shear) {theirs[-1]['T']:.4e} (LAMMPS)")
+        print(f"replica {k}: T {ours[-1]['T']:.4e} (taichi-shear) {theirs[-1]['T']:.4e} (LAMMPS)",
+              flush=True)
     rows = compare(ours, theirs)
     print("| quantity | taichi-shear | LAMMPS | difference / combined error |")
     print("|---|---|---|---|")
