@@ -10,8 +10,9 @@ sums.
 Why sort: a pair's partner is read from memory at its slot.  In a lattice start, spheres that
 touch sit close in memory; a sheared flow mixes them (after a few tens of d/V neighbours are
 anywhere in memory) and at large N most partner reads then miss the caches.  On this project's
-2-core machine a 200,000-sphere cell ran about 2x slower with the spheres in random order than in
-lattice order (docs/benchmarks.md, "Scaling in N").  :meth:`SphereOrder.sort_spheres` puts them
+2-core machine a 200,000-sphere cell ran 1.3x slower with the spheres in random order than
+sorted (docs/benchmarks.md, session 8), and 1.8-2.3x slower than in lattice order in an A/B run
+on the loaded machine.  :meth:`SphereOrder.sort_spheres` puts them
 back in the order of bins of ``SORT_BIN`` across y, then x, then z (y outermost: the team's
 shares of slots become slabs in y, so its members' partners are mostly their own), as LAMMPS's
 ``atom_modify sort`` does with its bins.
@@ -35,8 +36,8 @@ AUTO_SORT_MIN_N = 20_000
 fields fit in this machine's caches (3132 spheres: ~0.3 MB) and a sort gains nothing."""
 AUTO_SORT_EVERY = 20_000
 """Steps between sorts with run.sort_every = -1: ~2.5 d/V at the paper's dt, long before a
-sheared flow mixes its neighbours in memory, and a sort (a few NumPy passes over the spheres
-and one list build) costs less than a step's work per thousand steps."""
+sheared flow mixes its neighbours in memory; a sort is a few NumPy passes over the spheres and
+one list build, next to 20,000 steps of work over the same spheres."""
 
 
 class SphereOrder:
