@@ -106,14 +106,20 @@ def write_bench_files(sim, folder: str, skin: float) -> dict:
     return out
 
 
+def run_bench_deck(files: dict, nequil: int, nrun: int, ranks: int,
+                   timeout: float = 3600) -> subprocess.CompletedProcess:
+    """Run the bench deck of :func:`write_bench_files`'s files (``nequil`` untimed, then ``nrun``
+    timed steps) on ``ranks`` MPI ranks; LAMMPS's screen output in ``stdout``."""
+    variables = {k: v for k, v in files.items() if k != "deck"}
+    variables.update(nequil=nequil, nrun=nrun)
+    return subprocess.run(deck_command(files["deck"], variables, ranks), capture_output=True,
+                          text=True, timeout=timeout, cwd=os.path.dirname(files["deck"]))
+
+
 def time_lammps(files: dict, nequil: int, nrun: int, ranks: int, timeout: float = 3600) -> float:
     """LAMMPS's steps/s over ``nrun`` timed steps after ``nequil`` untimed ones, from the files
     of :func:`write_bench_files` (its "Loop time" of the timed run); NaN if the run failed."""
-    variables = {k: v for k, v in files.items() if k not in ("deck",)}
-    variables.update(nequil=nequil, nrun=nrun)
-    cmd = deck_command(files["deck"], variables, ranks)
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                       cwd=os.path.dirname(files["deck"]))
+    r = run_bench_deck(files, nequil, nrun, ranks, timeout)
     loops = LOOP_LINE.findall(r.stdout)
     if r.returncode != 0 or not loops:
         return float("nan")

@@ -77,13 +77,9 @@ def time_taichi(n: int, mode: str, threads: int, extra: tuple, steps: int,
 
 def lammps_memory_per_sphere(files: dict, ranks: int, n_all: int) -> float:
     """LAMMPS's allocation (bytes) per sphere for a 0-step run of the bench files."""
-    from .lammps_peer import deck_command
+    from .lammps_peer import run_bench_deck
 
-    variables = {k: v for k, v in files.items() if k != "deck"}
-    variables.update(nequil=0, nrun=0)
-    r = subprocess.run(deck_command(files["deck"], variables, ranks), capture_output=True,
-                       text=True, timeout=3600, cwd=os.path.dirname(files["deck"]))
-    m = LAMMPS_MEMORY.search(r.stdout)
+    m = LAMMPS_MEMORY.search(run_bench_deck(files, 0, 0, ranks).stdout)
     return float(m.group(1)) * 2**20 * ranks / n_all if m else float("nan")
 
 

@@ -153,9 +153,7 @@ def cached(folder: str, name: str, key: dict) -> dict | None:
 
 def save_cached(folder: str, name: str, key: dict, res: dict) -> None:
     """The scalars and the profile of a replica's Measurements.results(), with ``key``."""
-    keep = {k: res[k] for k in QUANTITIES if k in res and k != "s/p" and k != "nu_core"}
-    keep.update(s_bottom=res["s_bottom"], s_top=res["s_top"], p_bottom=res["p_bottom"],
-                p_top=res["p_top"])
+    keep = {k: res[k] for k in QUANTITIES if k in res}  # s/p and nu_core: summarize's own
     keep["profile"] = {k: np.asarray(v, float).tolist() for k, v in res["profile"].items()
                        if np.ndim(v) == 1}
     with open(os.path.join(folder, name), "w") as fh:
