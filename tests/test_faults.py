@@ -16,6 +16,9 @@ import pytest
 
 from taichi_shear.io import FolderLock, read_state
 
+# pytest-xdist (--dist loadgroup): the module fixtures' runs are made once, on one worker
+pytestmark = pytest.mark.xdist_group("faults")
+
 SMALL = ["--n", "300", "--lx", "8", "--lz", "6", "--h", "6", "--init", "linear",
          "--init_fluct", "0.1", "--series_every", "500", "--profile_every", "500",
          "--checkpoint_every", "1000", "--progress", "false"]
@@ -167,7 +170,11 @@ def test_bad_input_gives_one_line_errors(tmp_path):
 
 
 def test_ctrl_c_during_set_up_is_a_message(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-c", CODE, "run", *SMALL, "--steps", "1000",
+    """Ctrl-C once the job holds its folder is a message and exit 130, never a traceback.  The
+    run is far too long to end first (with 1000 steps a warm compile cache let it finish
+    before the signal): Ctrl-C lands in the set-up, or, on a fast machine, in the run's first
+    steps, whose own handler answers it the same way (with a checkpoint)."""
+    proc = subprocess.Popen([sys.executable, "-c", CODE, "run", *SMALL, "--steps", "100000000",
                              "--out", str(tmp_path / "run")], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     # wait until the job holds its folder (its lock file exists): the imports are done and
@@ -181,6 +188,7 @@ def test_ctrl_c_during_set_up_is_a_message(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err, err
+    assert "interrupted during set-up" in err or "stopped by SIGINT" in err, err
 
 
 # ---------------------------------------------------------------------- fault injection
