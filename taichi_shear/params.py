@@ -254,6 +254,9 @@ class RunParams:
                                "-1: auto, every 20,000 steps from N = 20,000 up); a sort "
                                "changes the trajectory only by the order of the force sums")
     progress: bool = spec(True, bool, doc="show a progress line on stderr")
+    figures: bool = spec(True, bool, doc="draw the run's PNGs (profile, temperature, history) "
+                                         "at its end; false: only the data files (a sweep of "
+                                         "many short cases spends seconds a case drawing)")
     out: str = spec("runs/shear", str, doc="output folder")
     slices: int = spec(20, int, lo=1, hi=10_000, doc="slices of the profiles across 0 <= y <= H")
     series_every: int = spec(1000, int, lo=1, hi=10**9,
@@ -330,7 +333,7 @@ RUN_SECTIONS = {
     "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "steps_per_launch",
                    "sort_every"),
     "backend": ("arch", "precision", "threads", "team_watch", "mode"),
-    "output": ("out", "progress", "slices", "series_every", "profile_every", "sample_from",
+    "output": ("out", "progress", "figures", "slices", "series_every", "profile_every", "sample_from",
                "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",
                "steady_slip_drift", "steady_nu_drift", "history_window",
                "average_steps", "trap_depth", "blocks", "checkpoint_every", "snapshot_every"),
@@ -530,7 +533,7 @@ class Params:
 RESUME_SAFE = frozenset({
     "run.steps", "run.average_steps", "run.threads", "run.team_watch", "run.steps_per_launch",
     "run.sort_every",
-    "run.progress",
+    "run.progress", "run.figures",
     "run.out", "run.checkpoint_every", "run.snapshot_every", "run.live", "run.movie_every",
     "run.movie_view", "run.movie_color", "run.movie_width", "run.movie_height",
 })

@@ -262,16 +262,18 @@ class Job:
             scalars["average_from_step"] = int(min(self.meas.average_from, sim.step))
             meta["measurements"] = scalars
             io.write_profile(os.path.join(out, "timeseries"), res["series"], meta)
-            from render.plots import plot_temperature_history
+            if self.p.run.figures:
+                from render.plots import plot_temperature_history
 
-            plot_temperature_history(os.path.join(out, "temperature.png"), res["series"]["time"],
-                                     res["series"]["T"])
+                plot_temperature_history(os.path.join(out, "temperature.png"),
+                                         res["series"]["time"], res["series"]["T"])
             if res["samples"]:
                 io.write_profile(os.path.join(out, "profile"), res["profile"], meta)
-                from render.plots import plot_run
+                if self.p.run.figures:
+                    from render.plots import plot_run
 
-                x, v = sim.flowing()
-                plot_run(os.path.join(out, "profile.png"), res["profile"], x, v, sc)
+                    x, v = sim.flowing()
+                    plot_run(os.path.join(out, "profile.png"), res["profile"], x, v, sc)
         io.write_json(os.path.join(out, "summary.json"), meta)
         return meta
 
@@ -289,7 +291,7 @@ class Job:
         start = max(0, min(end - window, end // 2))
         scalars["profile_drifts"] = self.meas.profile_drifts(start, end)
         io.write_history(os.path.join(self.out, "history"), hist, meta)
-        if len(hist["step"]) >= 2:
+        if len(hist["step"]) >= 2 and self.p.run.figures:
             from render.plots import plot_history
 
             plot_history(os.path.join(self.out, "history.png"), hist, self.sim.scene.gap)

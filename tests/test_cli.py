@@ -18,6 +18,23 @@ def run_cli(*args, cwd=None):
                           text=True, cwd=cwd, timeout=600)
 
 
+def test_figures_false_writes_the_data_files_and_no_picture(tmp_path):
+    """run.figures = false: the same data files, no PNG (a sweep's short cases skip drawing);
+    it is a resume-safe output setting (the trajectory does not read it)."""
+    from taichi_shear.params import RESUME_SAFE
+
+    out = tmp_path / "run"
+    r = run_cli("run", "--n", "300", "--lx", "8", "--lz", "6", "--h", "6", "--init", "linear",
+                "--steps", "2000", "--series_every", "500", "--profile_every", "500",
+                "--sample_from", "0", "--history_window", "1", "--figures", "false",
+                "--progress", "false", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    for name in ("summary.json", "profile.csv", "profile.npz", "timeseries.csv", "history.npz"):
+        assert (out / name).stat().st_size > 0, name
+    assert not [f for f in os.listdir(out) if f.endswith(".png")], os.listdir(out)
+    assert "run.figures" in RESUME_SAFE
+
+
 def test_run_writes_all_outputs(tmp_path):
     out = tmp_path / "run"
     r = run_cli("run", QUICK, "--steps", "3000", "--series_every", "500", "--profile_every", "500",

@@ -4,6 +4,7 @@ injected into the writers (SIGKILL mid-write, a full disk) lose nothing that was
 
 import json
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -104,11 +105,11 @@ def _corrupt(folder, how):
     ("wrong_length", ["checkpoint.npz", "x has shape"]),
     ("nan", ["checkpoint.npz", "NaN"]),
 ])
-def test_a_bad_checkpoint_gives_a_message_not_a_traceback(tmp_path, how, words):
+def test_a_bad_checkpoint_gives_a_message_not_a_traceback(done_run, tmp_path, how, words):
     out = tmp_path / "run"
-    assert cli("run", *SMALL, "--steps", "1000", "--out", str(out)).returncode == 0
+    shutil.copytree(done_run, out)  # a copy of the finished run, its checkpoint then spoiled
     _corrupt(out, how)
-    user_error(cli("run", "--resume", str(out), "--steps", "2000"), *words)
+    user_error(cli("run", "--resume", str(out), "--steps", "3000"), *words)
 
 
 # ---------------------------------------------------------------------- output folders
