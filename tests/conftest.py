@@ -8,10 +8,11 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 def make_params(scene=None, contact=None, run=None):
-    """Validated-later Params from section dicts; progress off, output to nowhere."""
+    """Validated-later Params from section dicts; progress off, no PNGs (tests/test_cli.py and
+    tests/test_render.py draw them), output to nowhere."""
     from taichi_shear.params import Params
 
-    run = {"progress": False, **(run or {})}
+    run = {"progress": False, "figures": False, **(run or {})}
     return Params.from_dict({"scene": scene or {}, "contact": contact or {}, "run": run})
 
 

@@ -7,9 +7,6 @@ import sys
 import numpy as np
 import pytest
 
-# pytest-xdist (--dist loadgroup): the quick sweep (a module fixture) runs once, on one worker
-pytestmark = pytest.mark.xdist_group("examples")
-
 HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(HERE, "..", "examples")
 

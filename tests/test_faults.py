@@ -17,12 +17,10 @@ import pytest
 
 from taichi_shear.io import FolderLock, read_state
 
-# pytest-xdist (--dist loadgroup): the module fixtures' runs are made once, on one worker
-pytestmark = pytest.mark.xdist_group("faults")
-
 SMALL = ["--n", "300", "--lx", "8", "--lz", "6", "--h", "6", "--init", "linear",
          "--init_fluct", "0.1", "--series_every", "500", "--profile_every", "500",
-         "--checkpoint_every", "1000", "--progress", "false"]
+         "--checkpoint_every", "1000", "--progress", "false",
+         "--figures", "false"]  # no PNGs: test_cli.py and test_render.py draw them
 CODE = "import sys; from taichi_shear.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
@@ -175,9 +173,12 @@ def test_ctrl_c_during_set_up_is_a_message(tmp_path):
     run is far too long to end first (with 1000 steps a warm compile cache let it finish
     before the signal): Ctrl-C lands in the set-up, or, on a fast machine, in the run's first
     steps, whose own handler answers it the same way (with a checkpoint)."""
+    # the child gets the default SIGINT action whatever this process has: a parent that ignores
+    # SIGINT (pytest-xdist's workers do) passes that on, and Python keeps an inherited SIG_IGN
     proc = subprocess.Popen([sys.executable, "-c", CODE, "run", *SMALL, "--steps", "100000000",
                              "--out", str(tmp_path / "run")], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     # wait until the job holds its folder (its lock file exists): the imports are done and
     # the set-up (placement, compiling the kernels) runs, before the run's own signal handler;
     # a fixed sleep could land in the interpreter's imports on a slow machine

@@ -9,9 +9,6 @@ import pytest
 
 from taichi_shear import backend
 
-# pytest-xdist (--dist loadgroup): the module fixture's run is made once, on one worker
-pytestmark = pytest.mark.xdist_group("render")
-
 
 @pytest.fixture(scope="module")
 def raster():

@@ -21,6 +21,7 @@ results = "{results}"
 scene = {{ n = 300, lx = 8.0, lz = 6.0, h = 6.0, init = "linear", init_fluct = 0.1 }}
 [base.run]
 steps = {steps}
+figures = false
 series_every = 500
 profile_every = 500
 sample_from = 0.5

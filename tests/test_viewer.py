@@ -17,12 +17,9 @@ import pytest
 
 from taichi_shear.viewer import make_server, safe_path
 
-# pytest-xdist (--dist loadgroup): the module fixture's run is made once, on one worker
-pytestmark = pytest.mark.xdist_group("viewer")
-
 SMALL = ["--n", "300", "--lx", "8", "--lz", "6", "--h", "6", "--init", "linear",
          "--init_fluct", "0.1", "--series_every", "500", "--profile_every", "500",
-         "--progress", "false"]
+         "--progress", "false", "--figures", "false"]  # the run's PNGs: test_cli.py draws them
 
 
 def run_cli(*args, timeout=300):
