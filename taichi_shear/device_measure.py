@@ -61,7 +61,11 @@ class DeviceSampler:
         self.h, self.ns, self.dh = float(h), int(nslices), float(h) / nslices
         self.slab = lx * lz * self.dh
         self.trap_depth = float(trap_depth)
-        self.kn, self.gamma_pp, self.gamma_wall = float(kn), float(gamma_pp), float(gamma_wall)
+        self.kn = float(kn)
+        # the pair and wall dashpots, read at run time (as the engine's coefficients: one
+        # compiled sampler for every e)
+        self.gamma = ti.field(ti.f64, 2)
+        self.gamma[0], self.gamma[1] = float(gamma_pp), float(gamma_wall)
         self.density = SPHERE_MASS / SPHERE_VOLUME
         self.capacity = int(capacity)
         n, ns, nt = max(1, self.n_flow), self.ns, TEMPERATURE_SLICES
@@ -218,7 +222,7 @@ class DeviceSampler:
             nij = d / r
             dv = ti.cast(self.eng.relative_velocity(self.eng.v[i], self.eng.v[j],
                                                     self.eng.x[i], self.eng.x[j]), ti.f64)
-            gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
+            gamma = self.gamma[0] if j < self.n_flow else self.gamma[1]
             f = (self.kn * (1.0 - r) - gamma * dv.dot(nij)) * nij
             rf = d.outer_product(f)
             yj = yi - d[1]

@@ -144,6 +144,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         self._alloc_state(scene, dtype)
         self._alloc_order()
         self._alloc_space(scene)
+        self._alloc_coefficients(dtype)
         self._alloc_list(scene, row_capacity)
         self._alloc_team_buffers(dtype)
         self._alloc_team()

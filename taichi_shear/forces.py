@@ -31,7 +31,7 @@ class ForceAssembly:
         v = self.v[j]
         if ti.static(self.predict_dashpot):
             if j < self.n_flow:
-                v += self.half_dt * self.acc[j]
+                v += self.coef[None].half_dt * self.acc[j]
         return v
 
     @ti.func
@@ -40,7 +40,7 @@ class ForceAssembly:
         :meth:`dashpot_velocity`)."""
         out = vy
         if ti.static(self.predict_dashpot):
-            out = vy + self.half_dt * ay
+            out = vy + self.coef[None].half_dt * ay
         return out
 
     @ti.func
@@ -51,9 +51,10 @@ class ForceAssembly:
         f_hi = ti.cast(0.0, self.dtype)
         if ti.static(self.flat_walls):
             d_lo = self.radius - (y - self.flat_lo)
-            f_lo = ti.select(d_lo > 0.0, normal_force(d_lo, vy, self.kn, self.gamma_wall), 0.0)
+            gamma = self.coef[None].gamma_wall
+            f_lo = ti.select(d_lo > 0.0, normal_force(d_lo, vy, self.kn, gamma), 0.0)
             d_hi = self.radius - (self.flat_hi - y)
-            f_hi = ti.select(d_hi > 0.0, -normal_force(d_hi, -vy, self.kn, self.gamma_wall), 0.0)
+            f_hi = ti.select(d_hi > 0.0, -normal_force(d_hi, -vy, self.kn, gamma), 0.0)
         return ti.Vector([f_lo, f_hi])
 
     @ti.func
@@ -142,7 +143,7 @@ class ForceAssembly:
             delta = self.sigma - r
             if delta > self.max_overlap:
                 self.fail(ERR_OVERLAP, i, delta)
-            gamma = self.gamma_pp if j < self.n_flow else self.gamma_wall
+            gamma = self.coef[None].gamma_pp if j < self.n_flow else self.coef[None].gamma_wall
             vn = self.relative_velocity(self.dashpot_velocity(i), self.dashpot_velocity(j),
                                         xi, xj).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij

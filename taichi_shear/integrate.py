@@ -17,7 +17,7 @@ class Integrator:
         """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m."""
         a = self.total_force(i) * self.inv_mass
         self.acc[i] = a
-        self.v[i] += self.half_dt * a
+        self.v[i] += self.coef[None].half_dt * a
 
     @ti.func
     def drift_flowing(self, i, kick, t):
@@ -31,9 +31,10 @@ class Integrator:
         the full update gives it), tested with one branch; the rest take :meth:`drift_busy`."""
         v, a = self.v[i], self.acc[i]
         f, empty = self.force_sum(i)
-        x = self.x[i] + self.dt * v
+        dt = self.coef[None].dt
+        x = self.x[i] + dt * v
         quiet = (empty & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
-                 & (v.norm_sqr() * self.dt * self.dt <= self.half_skin * self.half_skin))
+                 & (v.norm_sqr() * dt * dt <= self.half_skin * self.half_skin))
         if ti.static(self.quiet_path):
             if quiet:
                 self.x[i] = x
@@ -53,9 +54,9 @@ class Integrator:
             if any_differ(a_new, a):
                 self.acc[i] = a_new
             a = a_new
-            v += self.half_dt * a
-        v += self.half_dt * a
-        x, v = self.wrap_state(self.x[i] + self.dt * v, v, t)
+            v += self.coef[None].half_dt * a
+        v += self.coef[None].half_dt * a
+        x, v = self.wrap_state(self.x[i] + self.coef[None].dt * v, v, t)
         self.v[i] = v
         self.x[i] = x
         self.check_sphere(i, x, v.norm_sqr())
@@ -88,7 +89,7 @@ class Integrator:
     def drift_wall(self, i, t):
         """Wall sphere i moves rigidly with its wall; returns |v - u_ref(y)|^2 (V^2)."""
         v = self.v[i]
-        x, _ = self.wrap_state(self.x[i] + self.dt * v, v, t)
+        x, _ = self.wrap_state(self.x[i] + self.coef[None].dt * v, v, t)
         self.x[i] = x
         return self.flow_deviation2(x, v)
 

@@ -302,9 +302,9 @@ class ListLifecycle:
         missed while that stays above 1 (to first order in dt: u_ref is taken at the drift's
         end).  With a = 0 this is the usual rule S < skin / 2."""
         self.since_build[None] += 1
-        self.list_travel[None] += self.dt * ti.sqrt(w2max)
+        self.list_travel[None] += self.coef[None].dt * ti.sqrt(w2max)
         self.closing[None] += CLOSING_SCALE * self.closing_step(w2max)
-        at = ti.abs(self.ref_rate) * self.dt * ti.cast(self.since_build[None], ti.f64)
+        at = ti.abs(self.ref_rate) * self.coef[None].dt * ti.cast(self.since_build[None], ti.f64)
         left = self.nl.r_list * (1.0 - at) - 2.0 * self.list_travel[None] * (1.0 + at)
         return 1 if left <= self.sigma else 0
 
@@ -316,8 +316,8 @@ class ListLifecycle:
         the list, |y_i - y_j| <= r_list + skin (its y separation at the build, below r_list,
         plus at most 2 S <= skin since; the reference flow moves along x only); plus the
         drifts' rounding (ROUNDING_ULPS)."""
-        return (self.dt * (2.0 * ti.sqrt(w2max) + ti.abs(self.ref_rate) * (self.nl.r_list
-                                                                             + self.skin))
+        reach = self.nl.r_list + self.skin
+        return (self.coef[None].dt * (2.0 * ti.sqrt(w2max) + ti.abs(self.ref_rate) * reach)
                 + self.closing_round)
 
     @ti.func

@@ -212,7 +212,7 @@ class EngineSpace:
     def set_shift(self, t, step):
         """Member t's image offset for the positions after ``step`` steps."""
         if ti.static(self.sliding):
-            self.shift_of[t] = sliding_shift_ti(self.slide_per_step, self.box[0], step)
+            self.shift_of[t] = sliding_shift_ti(self.coef[None].slide_per_step, self.box[0], step)
 
     @ti.func
     def member_shift(self, t):

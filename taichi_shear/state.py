@@ -81,6 +81,22 @@ class EngineState:
         self.err_value = ti.field(ti.f64, ())
         self.steps = ti.field(ti.i64, ())
 
+    def _alloc_coefficients(self, dtype) -> None:
+        """The coefficients that change with the restitution e, read by the kernels at run
+        time: the time step (d/V) and its half, the pair and wall dashpots gamma_n
+        (rho_p d^2 V) and a sliding box's image offset per step (d, f64).  A kernel is compiled
+        from the shapes and the constants that do not change with e (k_n, the skin, the
+        geometry), so the cases of a sweep over e share its compiled code in Taichi's offline
+        cache, where a new configuration cost about 8 s of LLVM here; the values, and so the
+        f64 arithmetic, are the same as constants'."""
+        self.coef = ti.Struct.field({"dt": dtype, "half_dt": dtype, "gamma_pp": dtype,
+                                     "gamma_wall": dtype, "slide_per_step": ti.f64}, shape=())
+        self.coef[None].dt = self.dt
+        self.coef[None].half_dt = self.half_dt
+        self.coef[None].gamma_pp = self.gamma_pp
+        self.coef[None].gamma_wall = self.gamma_wall
+        self.coef[None].slide_per_step = self.slide_per_step
+
     @ti.func
     def fail(self, code, i, value):
         """Record the first failure (code, sphere, value); later ones keep the first."""
@@ -97,8 +113,8 @@ class EngineState:
             self.fail(ERR_NAN, i, x[1])
         elif ti.static(not self.periodic_y) and (x[1] < self.y_lo or x[1] > self.y_hi):
             self.fail(ERR_LEFT_CELL, i, x[1])
-        elif v2 * self.dt * self.dt > self.half_skin * self.half_skin:
-            self.fail(ERR_FAST, i, ti.sqrt(v2) * self.dt)
+        elif v2 * self.coef[None].dt * self.coef[None].dt > self.half_skin * self.half_skin:
+            self.fail(ERR_FAST, i, ti.sqrt(v2) * self.coef[None].dt)
 
     @ti.kernel
     def keep_good(self):
