@@ -125,8 +125,8 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         self.n_flow = scene.n_flow
         self.n_all = scene.n_flow + scene.n_wall
         self.dtype = dtype
-        self.kn, self.gamma_pp, self.gamma_wall = float(kn), float(gamma_pp), float(gamma_wall)
-        self.dt, self.half_dt = float(dt), 0.5 * float(dt)
+        self.kn = float(kn)
+        self.dt = float(dt)  # the kernels read it, and the dashpots, from self.coef
         self.skin, self.max_overlap = float(skin), float(max_overlap)
         self.half_skin = 0.5 * self.skin
         self.inv_mass = 1.0 / SPHERE_MASS
@@ -144,7 +144,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         self._alloc_state(scene, dtype)
         self._alloc_order()
         self._alloc_space(scene)
-        self._alloc_coefficients(dtype)
+        self._alloc_coefficients(dtype, gamma_pp, gamma_wall)
         self._alloc_list(scene, row_capacity)
         self._alloc_team_buffers(dtype)
         self._alloc_team()

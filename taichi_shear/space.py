@@ -201,7 +201,6 @@ class EngineSpace:
         box = scene.space
         self.sliding = box.sliding
         self.image_speed = box.image_speed  # U (V)
-        self.slide_per_step = self.image_speed * self.dt  # U dt (d)
         self.shift_of = ti.field(ti.f64, max(1, self.team))
 
     def space_at(self, step: int) -> Box:

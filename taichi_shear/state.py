@@ -81,7 +81,7 @@ class EngineState:
         self.err_value = ti.field(ti.f64, ())
         self.steps = ti.field(ti.i64, ())
 
-    def _alloc_coefficients(self, dtype) -> None:
+    def _alloc_coefficients(self, dtype, gamma_pp: float, gamma_wall: float) -> None:
         """The coefficients that change with the restitution e, read by the kernels at run
         time: the time step (d/V) and its half, the pair and wall dashpots gamma_n
         (rho_p d^2 V) and a sliding box's image offset per step (d, f64).  A kernel is compiled
@@ -91,11 +91,11 @@ class EngineState:
         f64 arithmetic, are the same as constants'."""
         self.coef = ti.Struct.field({"dt": dtype, "half_dt": dtype, "gamma_pp": dtype,
                                      "gamma_wall": dtype, "slide_per_step": ti.f64}, shape=())
-        self.coef[None].dt = self.dt
-        self.coef[None].half_dt = self.half_dt
-        self.coef[None].gamma_pp = self.gamma_pp
-        self.coef[None].gamma_wall = self.gamma_wall
-        self.coef[None].slide_per_step = self.slide_per_step
+        c = self.coef[None]
+        c.dt, c.half_dt = self.dt, 0.5 * self.dt
+        c.gamma_pp, c.gamma_wall = float(gamma_pp), float(gamma_wall)
+        c.slide_per_step = self.image_speed * self.dt  # U dt (d)
+        self.coef[None] = c
 
     @ti.func
     def fail(self, code, i, value):
