@@ -196,6 +196,19 @@ def test_ekt_imports_without_taichi():
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
+def test_the_dem_imports_no_solver():
+    """A DEM run reads ekt's closures and writers, never its solver: SciPy's integrate (over a
+    second of imports) is loaded only when a solve is asked for."""
+    import subprocess
+    import sys
+
+    code = ("import sys, ekt, taichi_shear.cli, taichi_shear.params; "
+            "sys.exit(10 * ('scipy.integrate' in sys.modules) + ('ekt.bvp' in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    code = "import sys; from ekt import solve; sys.exit('scipy.integrate' not in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
 def test_problem_scales_are_the_simple_shear_ones():
     prob = _Problem(0.7, math.pi / 5, 0.45, 18.0, WallCondition("neutral"), "paper", 0.0, False)
     ss = simple_shear(0.45, 0.7)
