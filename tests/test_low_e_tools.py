@@ -57,3 +57,18 @@ def test_momentum_balance_sides_agree():
         h, series = history(rate)
         m = AN.momentum_balance(h, series, 18.0)
         assert abs(m["dM_dt"] - rate) < 1e-12 and abs(m["s_mid_minus_wall"] - rate) < 1e-12
+
+
+def test_steady_profile_halves_and_projected():
+    """A flat history holds both readings as soon as the window allows (200 d/V).  A slip that
+    drifts by 0.12 V per 1000 d/V (e = 0.6's was ~0.09) passes the halves' 0.02 V at once
+    (its halves 100 d/V apart differ by 0.012 V) but never the projected reading: the drift
+    times the run so far exceeds 0.02 V from 167 d/V on."""
+    t = np.arange(1, 801) * 2.5  # 2000 d/V in 2.5 d/V rows
+    flat = {"time": t, "slip_bottom": np.full(len(t), 0.3), "slip_top": np.full(len(t), 0.3),
+            "nu_core": np.full(len(t), 0.6)}
+    got = AN.steady_profile(flat)
+    assert got["halves"] == got["projected"] == 200.0
+    drifting = dict(flat, slip_top=0.3 + 1.2e-4 * t)
+    got = AN.steady_profile(drifting)
+    assert got["halves"] == 200.0 and got["projected"] is None

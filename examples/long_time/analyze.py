@@ -15,6 +15,13 @@ time) and <out>/<name>.json with:
   maximum (so one broad core counts once);
 * ``drifts``: the change of each wall's slip, the core volume fraction and T between the two
   halves of the run's last half (the steady criterion's test);
+* ``steady_profile``: the first time the profile part of the run's steady criterion holds
+  (each wall's slip within STEADY_SLIP V and the core within STEADY_NU between the halves of
+  a window of the run's last half, at least STEADY_WINDOW d/V: run.steady_slip_drift,
+  run.steady_nu_drift, run.steady_window and run.steady_fraction's defaults), and the first
+  time it holds for the halves' change projected over the whole run so far (the change times
+  t / (half the window): a drift that would carry the slip by more than the bound since the
+  start is not steady);
 * ``momentum``: the momentum balance of the spheres below mid-gap, d/dt sum(rho nu u dy) =
   s(H/2) - s_bottom: the left side from the history's nu and u (a straight-line fit over the
   last half), the right side from the slices' shear stress at mid-gap and the bottom wall's
@@ -83,6 +90,34 @@ def drifts(h: dict) -> dict:
                                                                "nu_core")}
     out["T_relative"] = float((t_mean[b].mean() - t_mean[a].mean()) / t_mean[a].mean())
     out["t"] = [float(h["time"][a[0]]), float(h["time"][-1])]
+    return out
+
+
+STEADY_WINDOW, STEADY_SLIP, STEADY_NU = 200.0, 0.02, 0.01
+"""The product's default steady window (d/V) and profile bounds (V; volume fraction)."""
+
+
+def steady_profile(h: dict, fraction: float = 0.5) -> dict:
+    """First time (d/V) at which the profile part of the steady criterion holds, with the
+    halves' change as it is (``halves``) and projected over the run so far (``projected``);
+    None where it never holds.  Windows are whole history rows; each half needs 4 rows."""
+    t = np.asarray(h["time"], dtype=float)
+    out = {"halves": None, "projected": None}
+    for k in range(len(t)):
+        window = max(STEADY_WINDOW, fraction * t[k])
+        rows = np.nonzero((t > t[k] - window) & (t <= t[k]))[0]
+        half = len(rows) // 2
+        if t[k] < STEADY_WINDOW or half < 4:
+            continue
+        a, b = rows[:half], rows[len(rows) - half:]
+        change = {q: abs(float(h[q][b].mean() - h[q][a].mean()))
+                  for q in ("slip_bottom", "slip_top", "nu_core")}
+        bound = {"slip_bottom": STEADY_SLIP, "slip_top": STEADY_SLIP, "nu_core": STEADY_NU}
+        for name, scale in (("halves", 1.0), ("projected", t[k] / (0.5 * window))):
+            if out[name] is None and all(change[q] * scale <= bound[q] for q in change):
+                out[name] = float(t[k])
+        if None not in out.values():
+            break
     return out
 
 
@@ -160,6 +195,7 @@ def analyze(folder: str, out: str) -> dict:
     name = os.path.basename(os.path.normpath(folder))
     res = {"run": folder, "state": f.state, "t_end": float(h["time"][-1]),
            "step_end": int(h["step"][-1]), "layers": layer_summary(h), "drifts": drifts(h),
+           "steady_profile": steady_profile(h),
            "momentum": momentum_balance(h, series, gap)}
     os.makedirs(out, exist_ok=True)
     plot(os.path.join(out, f"{name}_layers.png"), name, h, gap)
@@ -184,6 +220,10 @@ def main(argv=None) -> int:
                   f"{part['nu_centre']:.3f}")
         print(f"  drift over t = {d['t'][0]:.0f}-{d['t'][1]:.0f}: slip {d['slip_bottom']:+.3f} / "
               f"{d['slip_top']:+.3f} V, core nu {d['nu_core']:+.4f}, T {d['T_relative']:+.1%}")
+        sp = r["steady_profile"]
+        print("  profile criterion first holds at t = "
+              + ", ".join(f"{'never' if v is None else f'{v:.0f} d/V'} ({k})"
+                          for k, v in sp.items()))
         print(f"  momentum below H/2: dM/dt = {m['dM_dt']:.2e} +- {m['dM_dt_err']:.1e}; "
               f"s(H/2) - s_wall = {m['s_mid_minus_wall']:.2e} +- {m['s_mid_minus_wall_err']:.1e}"
               f" (s_wall {m['s_wall']:.2e})")
