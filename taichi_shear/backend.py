@@ -7,7 +7,7 @@ Nothing in the package initialises Taichi or allocates fields at import time; th
 
 import taichi as ti
 
-from . import jit
+from . import jit, reuse
 from .units import ARCHES
 from .units import PRECISIONS as PRECISION_NAMES
 
@@ -34,7 +34,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
             "offline_cache": bool(offline_cache), "debug": bool(debug)}
     if _current is not None and all(_current[k] == v for k, v in want.items()):
         return _current
-    jit.share_source_positions()  # a third of each new engine's set-up (jit.py)
+    jit.share_source_positions()  # a seventh of each new engine's set-up (jit.py)
+    reuse.forget()  # ti.init drops every field: no kept engine survives it
     ti_arch = _pick_gpu() if arch == "gpu" else {"cpu": ti.cpu, "cuda": ti.cuda,
                                                   "vulkan": ti.vulkan}[arch]
     ti.init(

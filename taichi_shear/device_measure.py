@@ -23,6 +23,7 @@ this cell); parallel mode (the GPU) runs them in parallel with atomic sums.
 import numpy as np
 import taichi as ti
 
+from . import reuse
 from .measure import FLAT_SEGMENT, PROFILE_FIELDS, TEMPERATURE_SLICES
 from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME
 
@@ -50,7 +51,10 @@ class DeviceSampler:
     engine: the running Engine; h, lx, lz: gap and periodic lengths (d); nslices: profile slices
     across 0 <= y <= h; trap_depth (d): a centre below it (above h - trap_depth) is trapped at
     the bottom (top) wall; kn, gamma_pp, gamma_wall: the contact law the stresses read;
-    capacity: rows per buffer."""
+    capacity: rows per buffer.  Built through :func:`taichi_shear.reuse.make` (it goes with its
+    engine: a kept sampler is taken again only for the same engine object)."""
+
+    PER_RUN = ("_order",)
 
     def __init__(self, engine, h: float, lx: float, lz: float, nslices: int, trap_depth: float,
                  kn: float, gamma_pp: float, gamma_wall: float,
@@ -64,28 +68,28 @@ class DeviceSampler:
         self.kn = float(kn)
         # the pair and wall dashpots, read at run time (as the engine's coefficients: one
         # compiled sampler for every e)
-        self.gamma = ti.field(ti.f64, 2)
+        self.gamma = reuse.field(ti.f64, 2)
         self.gamma[0], self.gamma[1] = float(gamma_pp), float(gamma_wall)
         self.density = SPHERE_MASS / SPHERE_VOLUME
         self.capacity = int(capacity)
         n, ns, nt = max(1, self.n_flow), self.ns, TEMPERATURE_SLICES
         f64 = ti.f64
-        self.series = ti.field(f64, (self.capacity, SERIES_WIDTH))
-        self.profile = ti.field(f64, (self.capacity, len(PROFILE_FIELDS), ns))
+        self.series = reuse.field(f64, (self.capacity, SERIES_WIDTH))
+        self.profile = reuse.field(f64, (self.capacity, len(PROFILE_FIELDS), ns))
         # scratch: the temperature's slices by centre, the profile's slab sums
-        self.t_count = ti.field(f64, nt)
-        self.t_mom = ti.Vector.field(3, f64, nt)
-        self.t_sum = ti.field(f64, ())
-        self.w = ti.field(f64, ns)
-        self.wv = ti.Vector.field(3, f64, ns)
-        self.kin = ti.Matrix.field(3, 3, f64, ns)
-        self.con = ti.Matrix.field(3, 3, f64, ns)
+        self.t_count = reuse.field(f64, nt)
+        self.t_mom = reuse.vector(3, f64, nt)
+        self.t_sum = reuse.field(f64, ())
+        self.w = reuse.field(f64, ns)
+        self.wv = reuse.vector(3, f64, ns)
+        self.kin = reuse.matrix(3, 3, f64, ns)
+        self.con = reuse.matrix(3, 3, f64, ns)
         # trapping: the step each sphere got trapped (-1: free), at which wall (1, 2); the
         # finished trappings' count and summed length (steps)
-        self.trap_since = ti.field(ti.i64, n)
-        self.trap_wall = ti.field(ti.i32, n)
-        self.res_count = ti.field(ti.i64, ())
-        self.res_steps = ti.field(ti.i64, ())
+        self.trap_since = reuse.field(ti.i64, n)
+        self.trap_wall = reuse.field(ti.i32, n)
+        self.res_count = reuse.field(ti.i64, ())
+        self.res_steps = reuse.field(ti.i64, ())
         self.trap_since.fill(-1)
         self._order = engine.order  # the engine's slot order the trapping fields are in
 

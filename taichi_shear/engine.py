@@ -94,7 +94,13 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
     max_overlap: the overlap guard (d); dtype: ti.f64 or ti.f32; mode: "serial" or "parallel";
     team: threads of the serial mode's persistent kernel (1 = one thread); dashpot: the
     velocity the dashpot reads (ForceAssembly.dashpot_velocity).
+
+    Built through :func:`taichi_shear.reuse.make`, a finished simulation's engine is set up
+    again for the next one of the same configuration (its compiled kernels reused); only
+    Python reads the attributes in ``PER_RUN``.
     """
+
+    PER_RUN = ("scene", "dt")
 
     def __init__(
         self,

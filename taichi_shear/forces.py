@@ -7,6 +7,7 @@ run.
 
 import taichi as ti
 
+from . import reuse
 from .contact import normal_force
 from .state import BOTTOM, ERR_OVERLAP, TOP, is_zero
 
@@ -19,8 +20,8 @@ class ForceAssembly:
         """Per-member force buffers (member 0 uses frc) and wall sums (member 0 uses
         wall_force) of a team of threads."""
         t = self.team
-        self.frc_extra = ti.Vector.field(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
-        self.wall_extra = ti.Vector.field(3, ti.f64, (max(1, t - 1), 2))
+        self.frc_extra = reuse.vector(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
+        self.wall_extra = reuse.vector(3, ti.f64, (max(1, t - 1), 2))
 
     @ti.func
     def dashpot_velocity(self, j):

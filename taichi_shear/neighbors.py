@@ -22,6 +22,7 @@ import math
 import numpy as np
 import taichi as ti
 
+from . import reuse
 from .space import displacement, displacement_np
 from .state import OVERFLOW
 
@@ -75,25 +76,25 @@ class NeighborList:
         self.cell_size = tuple(b / n for b, n in zip(box, dims))
         self.row_capacity = row_capacity
         self.ncell = dims[0] * dims[1] * dims[2]
-        self.cell_count = ti.field(ti.i32, self.ncell)
-        self.cell_start = ti.field(ti.i32, self.ncell + 1)
-        self.cell_of = ti.field(ti.i32, max(1, n_all))
-        self.by_cell = ti.field(ti.i32, max(1, n_all))  # sphere indices ordered by cell
-        self.count = ti.field(ti.i32, max(1, n_flow))
-        self.nbr = ti.field(ti.i32, (max(1, n_flow), row_capacity))
+        self.cell_count = reuse.field(ti.i32, self.ncell)
+        self.cell_start = reuse.field(ti.i32, self.ncell + 1)
+        self.cell_of = reuse.field(ti.i32, max(1, n_all))
+        self.by_cell = reuse.field(ti.i32, max(1, n_all))  # sphere indices ordered by cell
+        self.count = reuse.field(ti.i32, max(1, n_flow))
+        self.nbr = reuse.field(ti.i32, (max(1, n_flow), row_capacity))
         # the half list flattened to one array of pairs sorted by (i, j): the serial force loop
         # runs over it without a per-row inner loop, whose unpredictable trip count (0-3 pairs
         # a row here) cost a branch miss per sphere
         npair = max(1, n_flow * row_capacity) if half else 1
-        self.pair_i = ti.field(ti.i32, npair)
-        self.pair_j = ti.field(ti.i32, npair)
+        self.pair_i = reuse.field(ti.i32, npair)
+        self.pair_j = reuse.field(ti.i32, npair)
         # the closing travel (Engine.closing) from which pair p may touch: 0 right after a
         # build (every pair checked at the first forces), then the travel at its last check
         # plus its gap then
-        self.pair_arm = ti.field(ti.f64, npair)
-        self.n_pairs = ti.field(ti.i32, ())
-        self.need_row = ti.field(ti.i32, ())  # longest row the last build needed
-        self.builds = ti.field(ti.i32, ())
+        self.pair_arm = reuse.field(ti.f64, npair)
+        self.n_pairs = reuse.field(ti.i32, ())
+        self.need_row = reuse.field(ti.i32, ())  # longest row the last build needed
+        self.builds = reuse.field(ti.i32, ())
 
     # ------------------------------------------------------------------ binning
     @ti.func
@@ -276,11 +277,11 @@ class ListLifecycle:
     def _alloc_list(self, scene, row_capacity: int) -> None:
         # the list's age: drifts since its build, and the sum over those drifts of
         # dt max_i |v_i - u_ref(y_i)| (d), the bound of age_list
-        self.since_build = ti.field(ti.i32, ())
-        self.list_travel = ti.field(ti.f64, ())
+        self.since_build = reuse.field(ti.i32, ())
+        self.list_travel = reuse.field(ti.f64, ())
         # the closing travel: the sum over the drifts since the build of a bound on how much
         # any listed pair's separation can shrink in one drift (d; age_list)
-        self.closing = ti.field(ti.f64, ())
+        self.closing = reuse.field(ti.f64, ())
         self.pair_skip = PAIR_SKIP
         eps = float(np.finfo(np.float64 if self.dtype == ti.f64 else np.float32).eps)
         self.closing_round = ROUNDING_ULPS * eps * (max(scene.box) + abs(scene.y_lo))

@@ -107,10 +107,13 @@ class Measurements:
             self.wall_prev, self.wall_prev_steps = sim.wall_impulse()  # the interval starts here
 
     def _sampler(self, engine):
+        from . import reuse
         from .device_measure import DeviceSampler
 
-        return DeviceSampler(engine, self.h, self.lx, self.lz, self.nslices, self.trap_depth,
-                             self.kn, self.gamma_pp, self.gamma_wall)
+        # the same engine object (a kept sampler holds it), the same slices and contact law
+        key = (id(engine), self.h, self.lx, self.lz, self.nslices, self.trap_depth, self.kn)
+        return reuse.make(DeviceSampler, key, engine, self.h, self.lx, self.lz, self.nslices,
+                          self.trap_depth, self.kn, self.gamma_pp, self.gamma_wall)
 
     # ------------------------------------------------------------------ what was measured
     # (read through these, which copy out the device's rows first)

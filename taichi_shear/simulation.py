@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import backend, scenes
+from . import backend, reuse, scenes
 from . import contact as C
 from . import engine as E
 from .measure import mean_temperature
@@ -71,6 +71,14 @@ def build_scene(p: Params) -> scenes.Scene:
     if s.kind == "simple_shear":
         return scenes.simple_shear_box(s.n, s.phi, s.shear_rate, s.init_fluct, s.seed)
     return scenes.periodic_box(s.n, s.phi, s.temperature, s.seed)
+
+
+def scene_key(scene: scenes.Scene) -> tuple:
+    """What of a scene fixes an engine's compiled code, besides its state: the sizes, the box,
+    the walls' ids and the flags (the engine's full configuration is compared as well)."""
+    return (scene.name, scene.n_flow, scene.n_wall, tuple(float(b) for b in scene.box),
+            float(scene.y_lo), float(scene.y_hi), bool(scene.periodic_y), bool(scene.flat_walls),
+            scene.shear_rate, hash(np.asarray(scene.wall_id).tobytes()))
 
 
 def derived_contact(p: Params) -> dict:
@@ -127,10 +135,16 @@ class Simulation:
 
     # ------------------------------------------------------------------ engine
     def _new_engine(self, row_cap: int) -> E.Engine:
+        """The engine for this run: a finished run's engine of the same configuration set up
+        again where this process has one (taichi_shear.reuse: its kernels are not compiled
+        again), else a new one."""
         g_pp, g_w = self.params.contact.damping()
-        return E.Engine(self.scene, self.params.contact.kn, g_pp, g_w, self.dt, self.params.run.skin,
-                        self.params.run.max_overlap, backend.dtype(self.params.run.precision),
-                        self.mode, row_cap, self.team, self.params.contact.dashpot)
+        r, c = self.params.run, self.params.contact
+        dtype = backend.dtype(r.precision)
+        key = (scene_key(self.scene), c.kn, r.skin, r.max_overlap, str(dtype), self.mode,
+               row_cap, self.team, c.dashpot)
+        return reuse.make(E.Engine, key, self.scene, c.kn, g_pp, g_w, self.dt, r.skin,
+                          r.max_overlap, dtype, self.mode, row_cap, self.team, c.dashpot)
 
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""

@@ -25,6 +25,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import taichi as ti
 
+from . import reuse
+
 
 @dataclass(frozen=True)
 class Box:
@@ -201,7 +203,7 @@ class EngineSpace:
         box = scene.space
         self.sliding = box.sliding
         self.image_speed = box.image_speed  # U (V)
-        self.shift_of = ti.field(ti.f64, max(1, self.team))
+        self.shift_of = reuse.field(ti.f64, max(1, self.team))
 
     def space_at(self, step: int) -> Box:
         """The NumPy :class:`Box` of the state after ``step`` steps (its image offset)."""

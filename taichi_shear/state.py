@@ -12,6 +12,8 @@ sphere's wall).
 import numpy as np
 import taichi as ti
 
+from . import reuse
+
 # status codes written by the guards (0 = running normally)
 OK = 0
 ERR_NAN = 1
@@ -59,27 +61,27 @@ class EngineState:
 
     def _alloc_state(self, scene, dtype) -> None:
         n = max(1, self.n_all)
-        self.x = ti.Vector.field(3, dtype, n)
-        self.v = ti.Vector.field(3, dtype, n)
-        self.acc = ti.Vector.field(3, dtype, max(1, self.n_flow))
-        self.frc = ti.Vector.field(3, dtype, max(1, self.n_flow))
+        self.x = reuse.vector(3, dtype, n)
+        self.v = reuse.vector(3, dtype, n)
+        self.acc = reuse.vector(3, dtype, max(1, self.n_flow))
+        self.frc = reuse.vector(3, dtype, max(1, self.n_flow))
         # copy of the state at the start of the current launch (the "last good" state)
-        self.x_good = ti.Vector.field(3, dtype, n)
-        self.v_good = ti.Vector.field(3, dtype, n)
-        self.acc_good = ti.Vector.field(3, dtype, max(1, self.n_flow))
-        self.steps_good = ti.field(ti.i64, ())
+        self.x_good = reuse.vector(3, dtype, n)
+        self.v_good = reuse.vector(3, dtype, n)
+        self.acc_good = reuse.vector(3, dtype, max(1, self.n_flow))
+        self.steps_good = reuse.field(ti.i64, ())
         # force of the flowing spheres on each wall (BOTTOM, TOP), summed over the steps
         # since the run began (reset_wall_sums, the driver's): observers read differences
-        self.wall_force = ti.Vector.field(3, ti.f64, 2)
-        self.wall_good = ti.Vector.field(3, ti.f64, 2)  # wall_force at the last keep_good
+        self.wall_force = reuse.vector(3, ti.f64, 2)
+        self.wall_good = reuse.vector(3, ti.f64, 2)  # wall_force at the last keep_good
         self.wall_steps0 = 0
-        self.wall_of = ti.field(ti.i32, max(1, scene.n_wall))
+        self.wall_of = reuse.field(ti.i32, max(1, scene.n_wall))
         if scene.n_wall:
             self.wall_of.from_numpy(np.asarray(scene.wall_id, dtype=np.int32))
-        self.status = ti.field(ti.i32, ())
-        self.err_index = ti.field(ti.i32, ())
-        self.err_value = ti.field(ti.f64, ())
-        self.steps = ti.field(ti.i64, ())
+        self.status = reuse.field(ti.i32, ())
+        self.err_index = reuse.field(ti.i32, ())
+        self.err_value = reuse.field(ti.f64, ())
+        self.steps = reuse.field(ti.i64, ())
 
     def _alloc_coefficients(self, dtype, gamma_pp: float, gamma_wall: float) -> None:
         """The coefficients that change with the restitution e, read by the kernels at run
@@ -89,8 +91,8 @@ class EngineState:
         geometry), so the cases of a sweep over e share its compiled code in Taichi's offline
         cache, where a new configuration cost about 8 s of LLVM here; the values, and so the
         f64 arithmetic, are the same as constants'."""
-        self.coef = ti.Struct.field({"dt": dtype, "half_dt": dtype, "gamma_pp": dtype,
-                                     "gamma_wall": dtype, "slide_per_step": ti.f64}, shape=())
+        self.coef = reuse.struct({"dt": dtype, "half_dt": dtype, "gamma_pp": dtype,
+                                  "gamma_wall": dtype, "slide_per_step": ti.f64}, ())
         c = self.coef[None]
         c.dt, c.half_dt = self.dt, 0.5 * self.dt
         c.gamma_pp, c.gamma_wall = float(gamma_pp), float(gamma_wall)

@@ -5,6 +5,7 @@ arrive does for all (named barrier kinds).
 
 import taichi as ti
 
+from . import reuse
 from .state import ERR_TEAM, OVERFLOW
 
 # The team kernel's top-level loop gives each member TEAM_SLOT iterations (block_dim), of which
@@ -37,18 +38,18 @@ class Team:
 
     def _alloc_team(self) -> None:
         t = self.team
-        self.wmax_member = ti.field(ti.f64, t)  # each member's largest |v - u_ref|^2
-        self.pair_lo = ti.field(ti.i32, t + 1)
-        self.member_rows = ti.field(ti.i32, t)  # pairs in each member's rows (a team build)
-        self.row_lo = ti.field(ti.i32, t + 1)  # where each member's rows start in the pairs
-        self.bar_count = ti.field(ti.i32, ())
-        self.bar_gen = ti.field(ti.i32, ())
-        self.decision = ti.field(ti.i32, ())
-        self.rebuild_now = ti.field(ti.i32, ())
-        self.spins = ti.field(ti.i64, t)  # each member's barrier spins since the last reading
+        self.wmax_member = reuse.field(ti.f64, t)  # each member's largest |v - u_ref|^2
+        self.pair_lo = reuse.field(ti.i32, t + 1)
+        self.member_rows = reuse.field(ti.i32, t)  # pairs in each member's rows (a team build)
+        self.row_lo = reuse.field(ti.i32, t + 1)  # where each member's rows start in the pairs
+        self.bar_count = reuse.field(ti.i32, ())
+        self.bar_gen = reuse.field(ti.i32, ())
+        self.decision = reuse.field(ti.i32, ())
+        self.rebuild_now = reuse.field(ti.i32, ())
+        self.spins = reuse.field(ti.i64, t)  # each member's barrier spins since the last reading
         # members that work (<= team): one after the team lost to one thread (one_member)
-        self.members = ti.field(ti.i32, ())
-        self.probe = ti.field(ti.i32, ())
+        self.members = reuse.field(ti.i32, ())
+        self.probe = reuse.field(ti.i32, ())
         self._spin_s = None
 
     @ti.func
