@@ -34,7 +34,7 @@ import numpy as np
 from scipy.integrate import solve_bvp
 
 from .boundary import WallCondition
-from .closures import NU_RCP, l_star, smooth_max1, table1
+from .closures import NU_RCP, l_star_of, smooth_max1, table1
 from .simple_shear import simple_shear
 
 NU_MIN = 1e-3
@@ -146,7 +146,7 @@ class _Problem:
         T = p / t["f1"]
         sq = np.sqrt(T)
         sp = s / p
-        L = smooth_max1(l_star(nu_c, self.e, self.g0) * sp * t["f1"] / t["f2"], self.smooth)
+        L = smooth_max1(l_star_of(t, self.e) * sp * t["f1"] / t["f2"], self.smooth)
         du = sp * t["f1"] / t["f2"] * sq
         dnu = q * self.q_scale / (T * sq * (t["f4"] * t["df1"] / t["f1"] - t["f5"]))
         dq = p * sq * ((t["f1"] / t["f2"]) * sp**2 - t["f3"] / (L * t["f1"])) / self.q_scale

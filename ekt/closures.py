@@ -120,7 +120,12 @@ def l_star(nu, e: float, kind: str = "paper"):
     g0_f is g0 of Eq. (18) at 0.49 whatever ``kind`` (docs/physics.md).  For e = 1, f3 = 0 and L* is
     infinite: the correlation length then plays no role (no dissipation).
     """
-    t = table1(nu, e, kind)
+    return l_star_of(table1(nu, e, kind), e)
+
+
+def l_star_of(t: dict, e: float):
+    """L* of Eq. (7) from a :func:`table1` already evaluated at the volume fraction (the ODE
+    right-hand side needs both; evaluating Table I once halves its cost)."""
     with np.errstate(divide="ignore"):
         ratio = t["f2"] / t["f3"]
     return np.sqrt(ratio) * (2.0 * (1.0 - e) / 15.0 * (t["g0"] - g0_freeze("paper")) + 1.0) ** 1.5
