@@ -154,3 +154,21 @@ def test_typed_geometry_of_the_paper_cell():
     np.testing.assert_allclose(box.wrap(np.array([[20.5, 25.0, -0.5]])), [[0.5, 25.0, 9.5]])
     cube = Box((4.0, 4.0, 4.0), 0.0, True)
     np.testing.assert_allclose(cube.wrap(np.array([[4.5, -0.5, 8.25]])), [[0.5, 3.5, 0.25]])
+
+
+@pytest.mark.parametrize("lx, lz, target, tries", [(20.0, 10.0, 100, 200_000),
+                                                    (7.0, 5.0, 60, 20_000),
+                                                    (12.0, 9.0, 1000, 30_000)])
+def test_batched_random_wall_equals_one_try_at_a_time(lx, lz, target, tries):
+    """The batched random sequential addition places the same centres as one try at a time
+    (a wall that reaches its count, and two that jam first) and leaves the generator where the
+    one-at-a-time code leaves it, so the flowing spheres placed after it do not change."""
+    import numpy as np
+
+    from taichi_shear import walls as W
+
+    fast_rng, ref_rng = np.random.default_rng(11), np.random.default_rng(11)
+    fast = W.disordered_wall_xz(fast_rng, lx, lz, target, tries)
+    ref = W._disordered_wall_xz_reference(ref_rng, lx, lz, target, tries)
+    assert len(ref) > 0 and np.array_equal(fast, ref)
+    assert np.array_equal(fast_rng.random(4), ref_rng.random(4))
