@@ -224,27 +224,34 @@ def _rebuild(obj, cls, args, kwargs) -> bool:
 
 
 def _free(entry) -> bool:
-    """Whether nothing refers to the entry's object but the kept list and the other kept
-    objects (a kept device sampler holds its engine); a simulation's references go in cycles,
-    collected here when needed."""
-    if _refs(entry[1]) <= _FREE_REFS:
+    """Whether nothing refers to the entry's object but the kept list and other kept objects
+    that are free themselves (a kept device sampler holds its engine: while the sampler's
+    measurements are alive, its engine is not free either).  A simulation's references go in
+    cycles: collected here when needed."""
+    if _unheld(entry):
         return True
     gc.collect()
-    return _refs(entry[1]) <= _FREE_REFS
+    return _unheld(entry)
 
 
-def _refs(obj) -> int:
-    held = sum(1 for e in _kept if e[1] is not obj for v in vars(e[1]).values() if v is obj)
-    return sys.getrefcount(obj) - 1 - held  # less getrefcount's own argument
-
-
-_FREE_REFS = 2  # the entry's list slot and _refs's own parameter
+def _unheld(entry) -> bool:
+    # no local name may bind the object: each would count in its reference count
+    held = 0
+    for other in _kept:
+        if other is entry:
+            continue
+        n = sum(1 for v in vars(other[1]).values() if v is entry[1])
+        if n:
+            if sys.getrefcount(other[1]) > 2:  # its list slot, getrefcount's argument
+                return False  # the holder is in use (or held itself: not taken either)
+            held += n
+    return sys.getrefcount(entry[1]) - held <= 2  # its list slot, getrefcount's argument
 
 
 def _keep(entry) -> None:
     _kept.append(entry)
     while len(_kept) > MAX_KEPT:
-        free = [e for e in _kept if _refs(e[1]) <= _FREE_REFS]
+        free = [e for e in _kept if _unheld(e)]
         _kept.remove(free[0] if free else _kept[0])
 
 

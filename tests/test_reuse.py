@@ -121,3 +121,24 @@ def test_a_reused_device_sampler_measures_as_a_new_one(tmp_path):
         assert a.keys() == b.keys()
         for k in a:
             assert np.array_equal(np.asarray(a[k]), np.asarray(b[k]), equal_nan=True), k
+
+
+def test_an_engine_whose_measurements_live_on_is_not_taken(tmp_path):
+    """The measurements of a finished job keep its device sampler, which holds the engine:
+    while they are alive the engine is not handed to another run."""
+    from taichi_shear.runner import Job
+
+    reuse.forget()
+    p = make_params(CELL, {"e": 0.7}, {"steps": 400, "series_every": 100,
+                                       "profile_every": 200, "checkpoint_every": 0,
+                                       "out": str(tmp_path / "a")})
+    j = Job(p)
+    j.run()
+    meas, first = j.meas, weakref.ref(j.sim.engine)
+    del j
+    gc.collect()
+    sim = make_sim(CELL, {"e": 0.7})
+    assert sim.engine is not first()
+    del sim, meas
+    gc.collect()
+    assert make_sim(CELL, {"e": 0.7}).engine is first()
