@@ -125,7 +125,7 @@ def l_star(nu, e: float, kind: str = "paper"):
 
 def l_star_of(t: dict, e: float):
     """L* of Eq. (7) from a :func:`table1` already evaluated at the volume fraction (the ODE
-    right-hand side needs both; evaluating Table I once halves its cost)."""
+    right-hand side needs both the table and L*)."""
     with np.errstate(divide="ignore"):
         ratio = t["f2"] / t["f3"]
     return np.sqrt(ratio) * (2.0 * (1.0 - e) / 15.0 * (t["g0"] - g0_freeze("paper")) + 1.0) ** 1.5

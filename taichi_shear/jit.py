@@ -4,10 +4,11 @@ Kernels of a ``@ti.data_oriented`` class are compiled per instance (Taichi keys 
 kernels on a weak reference to the object), so every :class:`~taichi_shear.simulation.Simulation`
 pays Taichi's Python front end again: the kernels' source is read and parsed and every AST node
 is transformed.  The LLVM code is reused from Taichi's offline cache when the configuration was
-seen before.  Measured here (docs/benchmarks.md, "Set-up"), a 412-sphere cell's engine took
-2.6-3.1 s to build and prime, and about a third of that was Taichi 1.7 formatting, for every
-node of every kernel, the source excerpt with caret marks that a compile error would print
-(``ASTTransformerContext.get_pos_info``, a ``TextWrapper`` per node), error or not.
+seen before.  Part of that front end is Taichi 1.7 formatting, for every node of every kernel,
+the source excerpt with caret marks that a compile error would print
+(``ASTTransformerContext.get_pos_info``, a ``TextWrapper`` per node), error or not: measured
+here (docs/benchmarks.md, session 10), keeping those texts cut the set-up of 18 simulations
+from 35.3 s to 29.9 s (warm offline cache).
 
 :func:`share_source_positions` keeps one copy of each such text per place in the source: the
 text depends only on the node's place (file, function, line and columns), so every later

@@ -16,7 +16,7 @@ new allocation holds), and the class's own ``__init__`` runs again on the object
 makers handing back the same fields, so that every attribute and every value written at set-up
 is what a new engine would hold.  The object's compiled kernels then apply unchanged.  It is
 used only if its configuration (every attribute that is not a field, the fields' shapes and
-types, the package's module constants) is the one it was compiled with; otherwise it is
+types, the kernel modules' constants) is the one it was compiled with; otherwise it is
 dropped and a new engine is built.  tests/test_reuse.py checks that a reused engine's
 trajectory equals a new one's bit for bit.
 
@@ -120,12 +120,12 @@ class _Zeroer:
 
 # ------------------------------------------------------------------ configuration
 def configuration(obj, skip: tuple = ()) -> tuple:
-    """Everything about ``obj`` a compiled kernel can depend on: its attributes that are not
-    fields (numbers, strings, tuples, arrays by value, Taichi vectors by value, the parts that
-    are data-oriented objects, recursively), the shapes and types of its fields (through
-    their makers' record), and the package's module constants.  ``skip``: attributes that
-    only Python reads (documented by the class as ``PER_RUN``)."""
-    return (_value(obj, skip), _module_constants())
+    """Everything about ``obj`` a compiled kernel can depend on besides the kernel modules'
+    constants (those are in :func:`make`'s key): its attributes that are not fields (numbers,
+    strings, tuples, arrays by value, Taichi vectors by value, the parts that are data-oriented
+    objects, recursively; the fields' shapes and types are checked by their makers).
+    ``skip``: attributes that only Python reads (documented by the class as ``PER_RUN``)."""
+    return _value(obj, skip)
 
 
 def _value(v, skip=frozenset()):
@@ -207,10 +207,8 @@ def _rebuild(obj, cls, args, kwargs) -> bool:
     state = obj._reuse
     if state["zeroer"] is None:
         state["zeroer"] = _Zeroer([f for _, f in state["fields"]])
-        with warnings.catch_warnings():  # one statement a field, unrolled on purpose
-            warnings.filterwarnings("ignore", message="You are unrolling more than")
-            state["zeroer"].zero()
-    else:
+    with warnings.catch_warnings():  # one statement a field, unrolled on purpose
+        warnings.filterwarnings("ignore", message="You are unrolling more than")
         state["zeroer"].zero()
     try:
         with _record(list(state["fields"])) as rec:
@@ -258,8 +256,3 @@ def _keep(entry) -> None:
 def forget() -> None:
     """Drop every kept engine (Taichi is being initialised again: their fields are gone)."""
     _kept.clear()
-
-
-def kept() -> int:
-    """How many engines are kept (for tests)."""
-    return len(_kept)

@@ -86,8 +86,8 @@ def disordered_wall_xz(
     The candidates are drawn RSA_BATCH at a time and tested against the centres placed before
     the batch all at once, then in turn against those the batch placed: the same centres, and
     the generator left where one draw per try leaves it, as
-    :func:`_disordered_wall_xz_reference` (tests/test_geometry.py); the paper's cell's wall
-    took 25 s a wall that way (every one of the 200,000 tries once it jams), about 0.5 s so.
+    :func:`_disordered_wall_xz_reference` (tests/test_geometry.py).  A wall that jams tries all
+    200,000: a 20 x 10 one took 17.4 s one try at a time, 2.2 s in batches (docs/benchmarks.md).
     """
     box = np.array([lx, lz])
     placed = np.empty((0, 2))

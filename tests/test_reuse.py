@@ -8,8 +8,8 @@ import weakref
 
 import numpy as np
 import pytest
-
 from conftest import make_params, make_sim
+
 from taichi_shear import engine as E
 from taichi_shear import reuse
 
