@@ -5,6 +5,12 @@ import os
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Taichi's own IR optimisations off (its environment variable, inherited by every subprocess
+# the tests start): each engine configuration compiles in about half the time, and the kernels
+# give the same trajectory bit for bit (tests/test_reference_state.py runs the committed
+# reference with them off, here, and on, as users run, in a subprocess). Set
+# TI_ADVANCED_OPTIMIZATION=1 to test the users' build throughout.
+os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
 
 
 def make_params(scene=None, contact=None, run=None):
@@ -25,3 +31,41 @@ def make_sim(scene=None, contact=None, run=None, out=None):
 @pytest.fixture
 def sim_factory():
     return make_sim
+
+
+# ------------------------------------------------------------------ pytest-xdist, two workers
+# The README's test command runs two workers (pytest-xdist, `-n 2`): most tests use one core
+# (compiling kernels, one thread stepping, EKT solves). A test marked `whole_machine` needs
+# both cores to itself: a team of two threads, a sweep of two workers, or timing that a second
+# busy process would upset. Every test holds a shared lock on one file for its duration and a
+# whole-machine test an exclusive one, so a whole-machine test never runs beside another test.
+# A second file, taken exclusively for a moment before the shared lock and held by a
+# whole-machine test while it waits, keeps the other worker from starving it.
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "whole_machine: runs with no other test beside it "
+                                       "(both cores: a team of two, a sweep of two workers, "
+                                       "or timing a second busy process would upset)")
+
+
+@pytest.fixture(autouse=True)
+def _one_machine(request, tmp_path_factory):
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        yield
+        return
+    import fcntl
+
+    shared = tmp_path_factory.getbasetemp().parent  # the same folder for every worker
+    exclusive = request.node.get_closest_marker("whole_machine") is not None
+    with open(shared / "machine.turnstile", "a") as gate, open(shared / "machine.lock", "a") as lock:
+        fcntl.flock(gate, fcntl.LOCK_EX)
+        if not exclusive:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        if exclusive:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

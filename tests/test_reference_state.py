@@ -11,6 +11,8 @@ sums shows up here as a difference in the last bits.  (Regenerate only on purpos
 """
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 
@@ -42,3 +44,22 @@ def test_the_paper_cell_matches_the_committed_state_bit_for_bit():
         for key in ("x", "v", "acc"):
             diff = np.abs(now[key] - ref[key]).max()
             assert np.array_equal(now[key], ref[key]), f"{key} differs by up to {diff:.3g}"
+
+
+def test_the_build_users_run_matches_it_too(tmp_path):
+    """The suite compiles with Taichi's IR optimisations off (tests/conftest.py), users with
+    them on: the same 20,000 steps in a process with them on give the same state."""
+    repo = os.path.abspath(os.path.join(os.path.dirname(DATA), "..", ".."))
+    code = ("import sys, numpy as np; sys.path.insert(0, sys.argv[1]); "
+            "from tests.test_reference_state import paper_cell_state; "
+            "np.savez(sys.argv[2], **paper_cell_state()); "
+            "from taichi.lang import impl; print('optimised', impl.current_cfg().advanced_optimization)")
+    path = tmp_path / "state.npz"
+    r = subprocess.run([sys.executable, "-c", code, repo, str(path)], capture_output=True,
+                       text=True, timeout=600, env={**os.environ, "TI_ADVANCED_OPTIMIZATION": "1"})
+    assert r.returncode == 0, r.stderr
+    assert "optimised True" in r.stdout
+    with np.load(path) as now, np.load(DATA) as ref:
+        assert int(now["step"]) == int(ref["step"]) == 20000
+        for key in ("x", "v", "acc"):
+            assert np.array_equal(now[key], ref[key]), key

@@ -7,6 +7,9 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
+
+pytestmark = pytest.mark.whole_machine  # a team of two threads needs both cores
 
 SCRIPT = r"""
 import json, sys, warnings
