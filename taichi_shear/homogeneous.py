@@ -228,7 +228,10 @@ class ShearBoxMeasurements:
             out[k], out[k + "_err"] = means[k], float(np.std(blocks[k], ddof=1) / math.sqrt(nb))
         for k, fn in derived.items():
             out[k] = float(fn(means))
-            out[k + "_err"] = float(np.std(fn(blocks), ddof=1) / math.sqrt(nb))
+            # a block with no collision (a dilute gas, a short block) has no dissipation: its
+            # energy balance is inf and the ratio's block error nan, which is what it is
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out[k + "_err"] = float(np.std(fn(blocks), ddof=1) / math.sqrt(nb))
         out["t_c_times_collision_frequency"] = out["collision_frequency"] * self.t_c
         return out
 
