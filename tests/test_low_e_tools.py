@@ -72,3 +72,20 @@ def test_steady_profile_halves_and_projected():
     drifting = dict(flat, slip_top=0.3 + 1.2e-4 * t)
     got = AN.steady_profile(drifting)
     assert got["halves"] == 200.0 and got["projected"] is None
+
+
+def test_cooling_slopes_of_a_power_law_and_of_haff_law():
+    """Octave bins of a power law are self-similar, so t^-2 gives -2 to rounding between full
+    bins; Haff's law with tau = 100 d/V gives slopes that steepen towards -2, each near the
+    local -2 t / (t + tau) at the bins' times (within 0.05: the bins' means are not the law at
+    one time)."""
+    t = np.arange(1, 400001) * 0.01  # 4000 d/V, even rows
+    got = AN.cooling_slopes({"time": t, "T": t ** -2.0})
+    assert len(got) == 4 and all(abs(c["slope"] + 2.0) < 1e-3 for c in got)
+    tau = 100.0
+    got = AN.cooling_slopes({"time": t, "T": 1e-3 / (1 + t / tau) ** 2})
+    slopes = [c["slope"] for c in got]
+    assert all(b < a for a, b in zip(slopes, slopes[1:])) and slopes[-1] > -2.0
+    for c in got:
+        mid = np.sqrt(c["t"][0] * c["t"][1])
+        assert abs(c["slope"] + 2 * mid / (mid + tau)) < 0.05

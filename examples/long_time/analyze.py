@@ -22,6 +22,8 @@ time) and <out>/<name>.json with:
   time it holds for the halves' change projected over the whole run so far (the change times
   t / (half the window): a drift that would carry the slip by more than the bound since the
   start is not steady);
+* ``cooling_slopes``: the log-log slope of the mean T between consecutive octaves of time
+  (Haff's law steepens towards -2);
 * ``momentum``: the momentum balance of the spheres below mid-gap, d/dt sum(rho nu u dy) =
   s(H/2) - s_bottom: the left side from the history's nu and u (a straight-line fit over the
   last half), the right side from the slices' shear stress at mid-gap and the bottom wall's
@@ -43,6 +45,10 @@ LAYER_PROMINENCE = 0.015
 """How far (volume fraction) a dense layer's peak must rise above the dip that separates it
 from the next one: above the noise of a 2.5 d/V row (about 0.005 in the core) and well below
 the 0.05-0.1 contrast of the two layers seen at e = 0.5."""
+
+COOLING_FROM = 125.0
+"""First octave of the cooling slopes (d/V): after the start's transient (the first plateau of
+the low-e runs is reached at 50-200 d/V)."""
 
 EDGE_SLICES = 2
 """Slices at each wall left out of the layer search (the wall's own layering)."""
@@ -150,6 +156,24 @@ def momentum_balance(h: dict, series: dict, gap: float) -> dict:
             "t": [float(t[0]), float(t[-1])]}
 
 
+def cooling_slopes(series: dict, t_from: float = COOLING_FROM) -> list[dict]:
+    """The log-log slope of the mean temperature between consecutive octaves of time: the rows
+    with t in [t_from 2^k, t_from 2^(k+1)) d/V form bin k (the last one the rest of the run,
+    if at least half an octave), and the slope between bins k and k + 1 is
+    ln(T_{k+1} / T_k) / ln(t_{k+1} / t_k) with each bin's mean T and mean t.  Haff's law,
+    T = T0 / (1 + t/tau)^2, gives -2 t / (t + tau): slopes that steepen towards -2; a power
+    law t^a gives a in every pair of full bins."""
+    t, T = np.asarray(series["time"], float), np.asarray(series["T"], float)
+    bins, lo = [], t_from
+    while lo < t[-1]:
+        rows = (t >= lo) & (t < 2.0 * lo)
+        if rows.sum() >= 2 and t[rows][-1] >= 1.5 * lo:
+            bins.append((lo, float(t[rows].mean()), float(T[rows].mean())))
+        lo *= 2.0
+    return [{"t": (a[0], 2.0 * b[0]), "slope": float(np.log(b[2] / a[2]) / np.log(b[1] / a[1]))}
+            for a, b in zip(bins, bins[1:])]
+
+
 def plot(path: str, name: str, h: dict, gap: float) -> None:
     import matplotlib
 
@@ -196,7 +220,8 @@ def analyze(folder: str, out: str) -> dict:
     res = {"run": folder, "state": f.state, "t_end": float(h["time"][-1]),
            "step_end": int(h["step"][-1]), "layers": layer_summary(h), "drifts": drifts(h),
            "steady_profile": steady_profile(h),
-           "momentum": momentum_balance(h, series, gap)}
+           "momentum": momentum_balance(h, series, gap),
+           "cooling_slopes": cooling_slopes(series)}
     os.makedirs(out, exist_ok=True)
     plot(os.path.join(out, f"{name}_layers.png"), name, h, gap)
     with open(os.path.join(out, f"{name}.json"), "w") as fh:
@@ -224,6 +249,8 @@ def main(argv=None) -> int:
         print("  profile criterion first holds at t = "
               + ", ".join(f"{'never' if v is None else f'{v:.0f} d/V'} ({k})"
                           for k, v in sp.items()))
+        print("  log-log slope of T between octaves: " + ", ".join(
+            f"{c['slope']:+.2f} ({c['t'][0]:.0f}-{c['t'][1]:.0f})" for c in r["cooling_slopes"]))
         print(f"  momentum below H/2: dM/dt = {m['dM_dt']:.2e} +- {m['dM_dt_err']:.1e}; "
               f"s(H/2) - s_wall = {m['s_mid_minus_wall']:.2e} +- {m['s_mid_minus_wall_err']:.1e}"
               f" (s_wall {m['s_wall']:.2e})")
