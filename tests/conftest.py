@@ -33,8 +33,8 @@ def sim_factory():
     return make_sim
 
 
-# ------------------------------------------------------------------ pytest-xdist, two workers
-# The README's test command runs two workers (pytest-xdist, `-n 2`): most tests use one core
+# ------------------------------------------------------------------ pytest-xdist workers
+# The README's test command runs a worker per core (pytest-xdist, `-n auto`): most tests use one core
 # (compiling kernels, one thread stepping, EKT solves). A test marked `whole_machine` needs
 # both cores to itself: a team of two threads, a sweep of two workers, or timing that a second
 # busy process would upset. Every test holds a shared lock on one file for its duration and a
