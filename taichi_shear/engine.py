@@ -58,6 +58,8 @@ import taichi as ti
 
 from .contact import SPHERE_MASS
 from .forces import ForceAssembly
+from . import freeflight
+from .freeflight import FreeFlight, position_quantum
 from .integrate import Integrator
 from .neighbors import ListLifecycle, reference_shear  # noqa: F401  (re-exported)
 from .ordering import SphereOrder
@@ -84,7 +86,8 @@ QUIET_PATH = True  # False: every sphere's drift takes the full update (a refere
 
 
 @ti.data_oriented
-class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, ListLifecycle, Team):
+class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, ListLifecycle, Team,
+             FreeFlight):
     """One simulation's engine: its parts (state.py, forces.py, integrate.py, the list's
     lifecycle in neighbors.py, team.py) and, here, the schedules that put them together: the
     serial mode's persistent kernel (one thread or a team) and the parallel mode's loops.
@@ -93,7 +96,9 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
     damping (pair and infinite-mass partner); dt: time step (d/V); skin: Verlet skin (d);
     max_overlap: the overlap guard (d); dtype: ti.f64 or ti.f32; mode: "serial" or "parallel";
     team: threads of the serial mode's persistent kernel (1 = one thread); dashpot: the
-    velocity the dashpot reads (ForceAssembly.dashpot_velocity).
+    velocity the dashpot reads (ForceAssembly.dashpot_velocity); free_flight: positions on a
+    grid (f64) and, in the serial mode with one thread on a box that does not slide, the lazy
+    schedule of freeflight.py (``lazy``).
 
     Built through :func:`taichi_shear.reuse.make`, a finished simulation's engine is set up
     again for the next one of the same configuration (its compiled kernels reused); only
@@ -116,6 +121,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         row_capacity: int = 48,
         team: int = 1,
         dashpot: str = "predicted",
+        free_flight: bool = False,
     ):
         if mode not in MODES:
             raise ValueError(f"mode={mode!r} is not one of {MODES}")
@@ -146,6 +152,11 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         self.flat_hi = planes[1].y if planes else self.y_hi
         self.box = ti.Vector(list(scene.box), dt=dtype)
         self.row_capacity = row_capacity
+        self.quantize = bool(free_flight) and dtype == ti.f64
+        self.quantum = position_quantum(scene)
+        self.inv_quantum = 1.0 / self.quantum
+        self.lazy = (self.quantize and freeflight.LAZY and mode == "serial" and self.team == 1
+                     and not scene.space.sliding)
         # the parts' fields, each allocated by its part
         self._alloc_state(scene, dtype)
         self._alloc_order()
@@ -154,6 +165,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         self._alloc_list(scene, row_capacity)
         self._alloc_team_buffers(dtype)
         self._alloc_team()
+        self._alloc_freeflight()
         self.members[None] = self.team
 
     @ti.func
@@ -211,6 +223,13 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         for slot in range(self.members[None] * TEAM_SLOT):
             if slot % TEAM_SLOT == 0:
                 self.member_steps(slot // TEAM_SLOT, nsteps)
+
+    @ti.kernel
+    def _advance_lazy(self, nsteps: ti.i32):
+        """nsteps whole steps of the lazy schedule (freeflight.py), one thread."""
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            self.ff_steps(nsteps)
 
     @ti.kernel
     def _restart_serial(self, close: ti.template()):
@@ -336,14 +355,15 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
     def advance(self, nsteps: int) -> int:
         """Run up to nsteps steps; stops early when a guard fires (see ``status``). Returns the
         number of steps completed."""
+        stepper = self._advance_lazy if self.lazy else self._advance_serial
         if nsteps <= 0:
             if self.mode == "serial":
-                self._advance_serial(0)  # compiles the kernel
+                stepper(0)  # compiles the kernel
             return 0
         if self.mode == "serial":
             before = int(self.steps[None])
             self.decision[None] = self.status[None]
-            self._advance_serial(nsteps)
+            stepper(nsteps)
             return int(self.steps[None]) - before
         return self._advance_parallel(nsteps)
 

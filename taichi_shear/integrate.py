@@ -21,19 +21,28 @@ class Integrator:
 
     @ti.func
     def drift_flowing(self, i, kick, t):
+        """:meth:`drift_one` of flowing sphere i; returns |v - u_ref(y)|^2 (V^2) for
+        :meth:`age_list`."""
+        x, v, _ = self.drift_one(i, kick, t)
+        return self.flow_deviation2(x, v)
+
+    @ti.func
+    def drift_one(self, i, kick, t):
         """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
         then the first half-kick and drift of the next, the guards, and its force buffer started
         with the flat-wall force at the new position.  One pass over memory for both halves.
-        t: the team member doing it.  Returns |v - u_ref(y)|^2 (V^2) for :meth:`age_list`.
+        t: the team member doing it.  Returns (x, v, quiet) after the drift.
 
         Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
         and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
-        the full update gives it), tested with one branch; the rest take :meth:`drift_busy`."""
+        the full update gives it), tested with one branch; the rest take :meth:`drift_busy`.
+        ``quiet`` says which it was (the free flight of freeflight.py leaves a quiet sphere
+        alone until something can change that)."""
         v, a = self.v[i], self.acc[i]
         f, empty = self.force_sum(i)
         dt = self.coef[None].dt
-        x = self.x[i] + dt * v
-        quiet = (empty & is_zero(a) & self.inside_periodic(x) & self.off_flat_walls(x[1])
+        x = self.x[i] + self.step_of(v)
+        quiet = (empty & is_zero(a) & self.in_quiet_region(x)
                  & (v.norm_sqr() * dt * dt <= self.half_skin * self.half_skin))
         if ti.static(self.quiet_path):
             if quiet:
@@ -42,7 +51,24 @@ class Integrator:
                 x, v = self.drift_busy(i, kick, t, v, a, f)
         else:  # every sphere by the full update (QUIET_PATH off: the tests' reference)
             x, v = self.drift_busy(i, kick, t, v, a, f)
-        return self.flow_deviation2(x, v)
+            quiet = False
+        return x, v, quiet
+
+    @ti.func
+    def step_of(self, v):
+        """One drift's displacement dt v (d), on the position grid when positions are quantised
+        (``quantum``, freeflight.position_quantum): then x + step_of(v) is exact, and n drifts
+        of a sphere in free flight land where x + n step_of(v) does, bit for bit."""
+        d = self.coef[None].dt * v
+        if ti.static(self.quantize):
+            d = self.on_grid(d)
+        return d
+
+    @ti.func
+    def on_grid(self, x):
+        """x rounded to a nearest multiple of the position quantum (identity when it is one;
+        floor(u + 1/2) compiles to one rounding instruction, where round() is a library call)."""
+        return ti.floor(x * self.inv_quantum + 0.5) * self.quantum
 
     @ti.func
     def drift_busy(self, i, kick, t, v, a, f):
@@ -56,7 +82,7 @@ class Integrator:
             a = a_new
             v += self.coef[None].half_dt * a
         v += self.coef[None].half_dt * a
-        x, v = self.wrap_state(self.x[i] + self.coef[None].dt * v, v, t)
+        x, v = self.wrap_state(self.x[i] + self.step_of(v), v, t)
         self.v[i] = v
         self.x[i] = x
         self.check_sphere(i, x, v.norm_sqr())
@@ -68,28 +94,31 @@ class Integrator:
         return x, v
 
     @ti.func
-    def inside_periodic(self, x):
-        """Whether x lies in [0, L) along every periodic axis (no wrap needed; NaN is not)."""
-        ok = (x[0] >= 0.0) & (x[0] < self.box[0]) & (x[2] >= 0.0) & (x[2] < self.box[2])
-        if ti.static(self.periodic_y):
-            ok = ok & (x[1] >= 0.0) & (x[1] < self.box[1])
-        return ok
+    def in_quiet_region(self, x):
+        """Whether a sphere at x needs no wrap and is clear of the flat walls (so inside the
+        cell; NaN is not): :meth:`in_quiet_range` along every axis."""
+        return (self.in_quiet_range(x[0], 0) & self.in_quiet_range(x[1], 1)
+                & self.in_quiet_range(x[2], 2))
 
     @ti.func
-    def off_flat_walls(self, y):
-        """Whether a sphere at height y is clear of the flat walls (and so inside the cell)."""
+    def in_quiet_range(self, c, k: ti.template()):
+        """Whether coordinate c along axis k is in the quiet region: [0, L) along a periodic
+        axis (no wrap needed); along y also clear of the flat walls, or inside [y_lo, y_hi]
+        where y is bounded and there are none."""
         ok = True
-        if ti.static(self.flat_walls):
-            ok = (y >= self.flat_lo + self.radius) & (y <= self.flat_hi - self.radius)
-        elif ti.static(not self.periodic_y):
-            ok = (y >= self.y_lo) & (y <= self.y_hi)
+        if ti.static(k != 1 or self.periodic_y):
+            ok = (c >= 0.0) & (c < self.box[k])
+        if ti.static(k == 1 and self.flat_walls):
+            ok = ok & (c >= self.flat_lo + self.radius) & (c <= self.flat_hi - self.radius)
+        elif ti.static(k == 1 and not self.periodic_y):
+            ok = ok & (c >= self.y_lo) & (c <= self.y_hi)
         return ok
 
     @ti.func
     def drift_wall(self, i, t):
         """Wall sphere i moves rigidly with its wall; returns |v - u_ref(y)|^2 (V^2)."""
         v = self.v[i]
-        x, _ = self.wrap_state(self.x[i] + self.coef[None].dt * v, v, t)
+        x, _ = self.wrap_state(self.x[i] + self.step_of(v), v, t)
         self.x[i] = x
         return self.flow_deviation2(x, v)
 

@@ -248,6 +248,12 @@ class RunParams:
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                               doc="overlap guard: a larger overlap stops the run")
+    free_flight: bool = spec(True, bool,
+                             doc="positions on a grid of 2^-52 of the cell's size, and in the serial "
+                                 "mode with one thread (f64, no sliding box) spheres in free flight "
+                                 "and pairs that cannot touch left alone between the steps that "
+                                 "can change them (the same trajectory as stepping every one; "
+                                 "false: the engine before, off the grid)")
     steps_per_launch: int = spec(1000, int, lo=1, hi=10**6, doc="steps per kernel launch (serial)")
     sort_every: int = spec(-1, int, lo=-1, hi=10**9,
                            doc="steps between spatial sorts of the spheres in memory (0: never; "
@@ -330,8 +336,8 @@ SCENE_KIND_FIELDS = {
 from its default is an error, never silently ignored."""
 
 RUN_SECTIONS = {
-    "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "steps_per_launch",
-                   "sort_every"),
+    "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "free_flight",
+                   "steps_per_launch", "sort_every"),
     "backend": ("arch", "precision", "threads", "team_watch", "mode"),
     "output": ("out", "progress", "figures", "slices", "series_every", "profile_every",
                "sample_from", "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",

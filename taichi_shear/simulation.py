@@ -142,9 +142,10 @@ class Simulation:
         r, c = self.params.run, self.params.contact
         dtype = backend.dtype(r.precision)
         key = (scene_key(self.scene), c.kn, r.skin, r.max_overlap, str(dtype), self.mode,
-               row_cap, self.team, c.dashpot)
+               row_cap, self.team, c.dashpot, r.free_flight)
         return reuse.make(E.Engine, key, self.scene, c.kn, g_pp, g_w, self.dt, r.skin,
-                          r.max_overlap, dtype, self.mode, row_cap, self.team, c.dashpot)
+                          r.max_overlap, dtype, self.mode, row_cap, self.team, c.dashpot,
+                          r.free_flight)
 
     def _grow(self) -> None:
         """Reallocate with room for what the overflowing build needed, then finish its step."""

@@ -239,6 +239,10 @@ class EngineSpace:
 
     @ti.func
     def wrap_state(self, x, v, t):
-        """(x, v) of a sphere folded back into the cell as member t sees the box now."""
-        return wrap_position(x, v, self.box, self.member_shift(t),
+        """(x, v) of a sphere folded back into the cell as member t sees the box now (on the
+        position grid when positions are quantised: a fold by a box length need not land on it)."""
+        x, v = wrap_position(x, v, self.box, self.member_shift(t),
                              ti.cast(self.image_speed, self.dtype), self.periodic_y, self.sliding)
+        if ti.static(self.quantize):
+            x = self.on_grid(x)
+        return x, v

@@ -147,7 +147,10 @@ class EngineState:
                          None if acc is None else self.to_slots(np.asarray(acc)))
 
     def _load_slots(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None") -> None:
-        """Copy rows already in slot order in."""
+        """Copy rows already in slot order in (positions put on the grid when they are
+        quantised: freeflight.position_quantum)."""
+        if self.quantize:
+            x = np.round(np.asarray(x, dtype=np.float64) / self.quantum) * self.quantum
         self.x.from_numpy(_padded(x, self.x.shape[0], self.dtype))
         self.v.from_numpy(_padded(v, self.v.shape[0], self.dtype))
         if acc is not None:

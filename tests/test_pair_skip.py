@@ -18,6 +18,8 @@ def paper_cell(monkeypatch, skip: bool, scale: float = 1.0, threads: int = 1) ->
     monkeypatch.setattr(neighbors, "CLOSING_SCALE", scale)
     p = make_params("cpu", threads, "serial", "f64", 0.1)
     p.run.team_watch = False
+    p.run.free_flight = False  # the step-by-step schedule's skip (the free flight's own buckets:
+    # tests/test_free_flight.py)
     return Simulation(p.validate())
 
 

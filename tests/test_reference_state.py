@@ -4,7 +4,9 @@ tests/data/paper_cell_20000.npz was written by session 3's engine (commit 674329
 architecture and reliability work) with :func:`paper_cell_state` below: N = 3132, psi = pi/5,
 e = 0.7, the seeded linear start with noise 0.1 on the jittered lattice (the default placement
 then; the random placement came later and is tested in tests/test_geometry.py), one thread,
-serial mode, f64.  Any change to
+serial mode, f64, positions off the grid (``run.free_flight = false``: the free flight of
+session 12 puts them on a grid, and is checked against the step-by-step schedule in
+tests/test_free_flight.py).  Any change to
 the placement, the contact law, the integrator, the neighbour list or the order of the force
 sums shows up here as a difference in the last bits.  (Regenerate only on purpose:
 ``python -c "from tests.test_reference_state import write; write()"`` from the repository.)
@@ -26,7 +28,8 @@ def paper_cell_state(steps: int = 20000) -> dict:
     p = Params.from_dict({"scene": {"kind": "shear", "n": 3132, "psi": "pi/5", "init": "linear",
                                     "init_fluct": 0.1, "seed": 12345, "placement": "lattice"},
                           "contact": {"kn": 2e5, "e": 0.7},
-                          "run": {"progress": False, "steps_per_launch": 1000}}).validate()
+                          "run": {"progress": False, "steps_per_launch": 1000,
+                                  "free_flight": False}}).validate()
     sim = Simulation(p)
     sim.run(steps)
     return {"x": sim.engine.positions(), "v": sim.engine.velocities(),
