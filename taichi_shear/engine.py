@@ -56,9 +56,9 @@ fixed T: bit-identical run to run for the same T, equal to one thread to roundin
 
 import taichi as ti
 
+from . import freeflight
 from .contact import SPHERE_MASS
 from .forces import ForceAssembly
-from . import freeflight
 from .freeflight import FreeFlight, position_quantum
 from .integrate import Integrator
 from .neighbors import ListLifecycle, reference_shear  # noqa: F401  (re-exported)

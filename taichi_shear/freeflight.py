@@ -46,7 +46,7 @@ import math
 import taichi as ti
 
 from . import reuse
-from .state import OK, OVERFLOW, is_zero
+from .state import OK
 
 LAZY = True
 """False: with ``free_flight`` the serial mode steps every sphere and pair as before, on the
