@@ -55,7 +55,8 @@ BOUND_SCALE = 1.0
 """Factor on the lazy spheres' deviation bound (1: the proven bound; the tests weaken it to show
 that they catch a list that aged too slowly)."""
 EVENT_RING = 4096
-"""Step buckets of the spheres' events (an event further ahead waits for its lap)."""
+"""Step buckets of the spheres' events (an event further ahead waits for its lap); a power of
+two, like PAIR_RING (a slot is an index's low bits)."""
 PAIR_RING = 1024
 """Closing-travel buckets of the pairs; a pair further ahead is filed in the last and filed
 again when it comes up."""
@@ -98,14 +99,14 @@ class FreeFlight:
         self.popped = reuse.field(ti.i32, npair)
         self.due = reuse.field(ti.i32, npair)
         # counts and scalars: active, incoming, hot, popped, due; the first bucket not yet
-        # emptied; whether the next forces check every pair; the bucket width (d); the bound
+        # emptied; whether the next forces check every pair; buckets per d of travel; the bound
         self.ff_n = reuse.field(ti.i32, 5)
         # counters since the engine was made: buckets visited, pairs filed again, pairs
         # checked, event visits, events fired, active drifts, steps (free_flight_stats)
         self.ff_stat = reuse.field(ti.i64, 8)
         self.pb_base = reuse.field(ti.i64, ())
         self.ff_full = reuse.field(ti.i32, ())
-        self.pb_width = reuse.field(ti.f64, ())
+        self.pb_per = reuse.field(ti.f64, ())
         self.ff_g = reuse.field(ti.f64, ())
         self.ff_b = reuse.field(ti.f64, ())
         self.ff_s0 = reuse.field(ti.i64, ())
@@ -205,7 +206,7 @@ class FreeFlight:
         """File sphere i's event at step ``due`` (not filed past the launch's end)."""
         self.ev_due[i] = -1
         if due <= self.ff_end[None]:
-            slot = ti.cast(due % EVENT_RING, ti.i32)
+            slot = ti.cast(due & (EVENT_RING - 1), ti.i32)
             head = self.ev_head[slot]
             self.ev_next[i] = head
             self.ev_prev[i] = -1
@@ -222,7 +223,7 @@ class FreeFlight:
             if prv >= 0:
                 self.ev_next[prv] = nxt
             else:
-                self.ev_head[ti.cast(self.ev_due[i] % EVENT_RING, ti.i32)] = nxt
+                self.ev_head[ti.cast(self.ev_due[i] & (EVENT_RING - 1), ti.i32)] = nxt
             if nxt >= 0:
                 self.ev_prev[nxt] = prv
             self.ev_due[i] = -1
@@ -252,7 +253,7 @@ class FreeFlight:
     def ff_fire(self, step):
         """The events of ``step``: a wall sphere folds across a periodic face (its drift, done
         here), a flowing sphere leaves its quiet path (caught up to the step before, active)."""
-        slot = ti.cast(step % EVENT_RING, ti.i32)
+        slot = ti.cast(step & (EVENT_RING - 1), ti.i32)
         i = self.ev_head[slot]
         while i >= 0:
             nxt = self.ev_next[i]
@@ -344,11 +345,10 @@ class FreeFlight:
     @ti.func
     def pb_file(self, p):
         """File pair p in the bucket of its arm (the closing travel from which it may touch)."""
-        w = self.pb_width[None]
-        idx = ti.cast(ti.floor(self.nl.pair_arm[p] / w), ti.i64)
+        idx = ti.cast(ti.floor(self.nl.pair_arm[p] * self.pb_per[None]), ti.i64)
         base = self.pb_base[None]
         idx = ti.min(ti.max(idx, base), base + PAIR_RING - 1)
-        slot = ti.cast(idx % PAIR_RING, ti.i32)
+        slot = ti.cast(idx & (PAIR_RING - 1), ti.i32)
         self.pb_next[p] = self.pb_head[slot]
         self.pb_head[slot] = p
 
@@ -379,8 +379,8 @@ class FreeFlight:
     def ff_forces_all(self, step):
         """Every listed pair in order (after a build or at a launch's start): the buckets and
         the hot pairs started again, with buckets as wide as the last step's closing travel."""
-        self.pb_width[None] = ti.max(self.last_closing[None], MIN_BUCKET)
-        self.pb_base[None] = ti.cast(ti.floor(self.closing[None] / self.pb_width[None]), ti.i64)
+        self.pb_per[None] = 1.0 / ti.max(self.last_closing[None], MIN_BUCKET)
+        self.pb_base[None] = ti.cast(ti.floor(self.closing[None] * self.pb_per[None]), ti.i64)
         for b in range(PAIR_RING):
             self.pb_head[b] = -1
         self.ff_n[2] = 0
@@ -390,26 +390,44 @@ class FreeFlight:
         self.ff_full[None] = 0
 
     @ti.func
-    def ff_pop_due(self):
-        """The pairs of the buckets the closing travel has reached that are due, into popped
-        (each pair is in one place: a bucket, hot or popped, so there is room); the others
-        filed again, from the current bucket on.  A travel past more than a ring's buckets
-        visits every slot once."""
+    def ff_probe(self, p, step):
+        """Due pair p caught up and measured: apart, it is armed and filed again (in any
+        order: nothing is summed); returns 1 when it touches (its force comes in order)."""
+        i, j = self.nl.pair_i[p], self.nl.pair_j[p]
+        self.ff_catch_up(i, step)
+        self.ff_catch_up(j, step)
+        r2 = self.pair_displacement(self.x[i], self.x[j], 0).norm_sqr()
+        touch = 0
+        self.ff_stat[2] += 1
+        if r2 < self.sigma * self.sigma:
+            touch = 1
+        else:
+            self.nl.pair_arm[p] = self.closing[None] + (ti.sqrt(ti.cast(r2, ti.f64)) - self.sigma)
+            self.pb_file(p)
+        return touch
+
+    @ti.func
+    def ff_pop_due(self, step):
+        """The pairs of the buckets the closing travel has reached: those due are measured
+        (ff_probe), the ones that touch kept in popped (each pair is in one place: a bucket,
+        hot or popped, so there is room); the others filed again, from the current bucket
+        on.  A travel past more than a ring's buckets visits every slot once."""
         c = self.closing[None]
-        cur = ti.cast(ti.floor(c / self.pb_width[None]), ti.i64)
+        cur = ti.cast(ti.floor(c * self.pb_per[None]), ti.i64)
         n = 0
         b = ti.max(self.pb_base[None], cur - PAIR_RING + 1)
         self.pb_base[None] = cur
         while b <= cur:
-            slot = ti.cast(b % PAIR_RING, ti.i32)
+            slot = ti.cast(b & (PAIR_RING - 1), ti.i32)
             self.ff_stat[0] += 1
             p = self.pb_head[slot]
             self.pb_head[slot] = -1
             while p >= 0:
                 nxt = self.pb_next[p]
                 if c >= self.nl.pair_arm[p]:
-                    self.popped[n] = p
-                    n += 1
+                    if self.ff_probe(p, step):
+                        self.popped[n] = p
+                        n += 1
                 else:
                     self.ff_stat[1] += 1
                     self.pb_file(p)
@@ -419,13 +437,14 @@ class FreeFlight:
 
     @ti.func
     def ff_forces(self, step):
-        """The forces of ``step``: the due and the hot pairs in increasing order."""
+        """The forces of ``step``: the due pairs measured, then the contacts (the hot pairs
+        and the new ones) in increasing order, the step-by-step summation order."""
         if self.ff_full[None] != 0:
             self.ff_forces_all(step)
         else:
-            self.ff_pop_due()
+            self.ff_pop_due(step)
             n_pop, n_hot = self.ff_n[3], self.ff_n[2]
-            self.sort_ids(self.popped, n_pop)
+            self.sort_ids(self.popped, n_pop)  # the new contacts: a few a step
             a, b, k = 0, 0, 0
             while a < n_hot or b < n_pop:
                 take_hot = a < n_hot
@@ -439,7 +458,7 @@ class FreeFlight:
                     b += 1
                 k += 1
             self.ff_n[2] = 0
-            self.ff_stat[2] += k
+            self.ff_stat[2] += n_hot
             for q in range(k):
                 self.ff_check(self.due[q], step)
 
