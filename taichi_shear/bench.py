@@ -125,6 +125,18 @@ def simple_shear_comparison(cell, args) -> list[tuple[str, float, float, float, 
     return out
 
 
+def stepping_twin(sim, args):
+    """The bench cell on the step-by-step engine (run.free_flight = false), started from sim's
+    state (the same equilibrated cell; off the position grid by at most half a quantum)."""
+    from .simulation import Simulation
+
+    twin = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin,
+                                  args.n, args.sort_every, free_flight=False))
+    s = sim.snapshot()
+    twin.restore(s.x, s.v, s.acc, s.step, s.wall_sums, s.wall_steps)
+    return twin
+
+
 def jit_probe(args) -> int:
     """Child process: build the simulation, print the JIT time."""
     from .simulation import Simulation
@@ -200,8 +212,9 @@ def busy_comparison(args) -> dict:
         for _ in range(args.repeats):
             for t in out:
                 cmd = [sys.executable, "-m", "taichi_shear.bench", "--no-lammps", "--no-jit",
-                       "--no-launch", "--no-render", "--no-measure", "--threads", str(t),
-                       "--steps", str(args.steps), "--equil", str(args.equil), "--repeats", "1"]
+                       "--no-launch", "--no-render", "--no-measure", "--no-stepping",
+                       "--threads", str(t), "--steps", str(args.steps), "--equil",
+                       str(args.equil), "--repeats", "1"]
                 r = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
                 m = REPEAT_LINE.search(r.stdout)
                 out[t]["rates"].append(float(m.group(1).replace(",", "")) if m else float("nan"))
@@ -331,6 +344,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --device-check: steps of the CPU/device agreement check")
     ap.add_argument("--check-n", type=int, default=PAPER_N,
                     help="with --device-check: flowing spheres of the agreement check's cell")
+    ap.add_argument("--no-free-flight", action="store_true",
+                    help="time the step-by-step engine (run.free_flight = false) as the main run")
+    ap.add_argument("--no-stepping", action="store_true",
+                    help="skip the step-by-step engine (run.free_flight = false) timed from the "
+                         "same state between the repeats")
     ap.add_argument("--shuffle", action="store_true",
                     help="give the flowing spheres a random order first (as a long sheared run "
                          "mixes them): with --sort-every 0 the cost of an unsorted memory")
@@ -384,8 +402,9 @@ def main(argv: list[str] | None = None) -> int:
                       args.threads, args.check_n)
     rss0, t_setup = rss_bytes(), time.perf_counter()
     sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin,
-                                 args.n, args.sort_every))
+                                 args.n, args.sort_every, not args.no_free_flight))
     t_setup = time.perf_counter() - t_setup
+    args.no_stepping = args.no_stepping or args.no_free_flight
     if args.shuffle:
         shuffle(sim)
     per_sphere = (rss_bytes() - rss0) / len(sim.scene.x)
@@ -394,6 +413,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{lx:.1f} x 18 x {lz:.1f} d; set-up {t_setup:.1f} s; memory {per_sphere:,.0f} bytes "
           f"a sphere (resident, after set-up and JIT)")
     print(f"taichi: arch {sim.backend['backend']}, mode {sim.mode}, threads {args.threads}, "
+          f"free flight {'on' if sim.engine.lazy else 'off'}, "
           f"{args.precision}, skin {args.skin}, dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
           f"{sim.dt:.4g}")
     if args.n != PAPER_N and not args.no_lammps and args.lammps_bench:
@@ -408,12 +428,18 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_lammps and script is None:
         print("LAMMPS peer not run: give its script with --lammps-bench PATH (e.g. "
               "../shared/peers/lammps/bench.sh)")
-    rates, lmp = [], {1: [], 2: []}
+    stepping = None if args.no_stepping else stepping_twin(sim, args)
+    rates, lmp, step_rates = [], {1: [], 2: []}, []
     for rep in range(args.repeats):
         t0 = time.perf_counter()
         sim.run(args.steps)
         rates.append(args.steps / (time.perf_counter() - t0))
         line = f"repeat {rep + 1}: taichi {rates[-1]:,.0f} steps/s"
+        if stepping is not None:
+            t0 = time.perf_counter()
+            stepping.run(args.steps)
+            step_rates.append(args.steps / (time.perf_counter() - t0))
+            line += f" | step by step {step_rates[-1]:,.0f}"
         if script:
             got = run_lammps(script, args.steps)
             for k, v in got.items():
@@ -427,6 +453,10 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|")
     print(f"| taichi-shear ({sim.mode}, {args.threads} thread(s), {args.precision}) | {med:,.0f} | "
           f"{med * n:,.3g} | {', '.join(f'{r:,.0f}' for r in rates)} |")
+    if step_rates:
+        ms = statistics.median(step_rates)
+        print(f"| taichi-shear, step by step (run.free_flight = false) | {ms:,.0f} | "
+              f"{ms * n:,.3g} | {', '.join(f'{r:,.0f}' for r in step_rates)} |")
     best = None
     for k in sorted(lmp):
         if lmp[k]:
@@ -434,8 +464,16 @@ def main(argv: list[str] | None = None) -> int:
             best = m if best is None else max(best, m)
             print(f"| LAMMPS {k} rank(s) | {m:,.0f} | {m * n:,.3g} | "
                   f"{', '.join(f'{r:,.0f}' for r in lmp[k])} |")
+    if step_rates:
+        print(f"\nratio free flight / step by step = {med / statistics.median(step_rates):.2f}")
     if best:
-        print(f"\nratio taichi / best LAMMPS = {med / best:.2f} (target >= 2)")
+        print(f"ratio taichi / best LAMMPS = {med / best:.2f} (target >= 4)")
+    if getattr(sim.engine, "lazy", False):
+        st = sim.engine.free_flight_stats()
+        print(f"free flight: {st['drifts_per_step']:.1f} of {n} flowing spheres drifted and "
+              f"{st['pairs_checked_per_step']:.1f} of {int(sim.engine.nl.n_pairs[None]):,} listed "
+              f"pairs checked a step (means over {st['steps']:,} steps; list builds' and launches' "
+              f"full passes included), {st['events']:,} events")
     if args.simple_shear:
         rows = simple_shear_comparison(sim, args)
         print("\n| scene | shear rate (V/d) | steps/s (median) | steps per list build | T (V^2) |")

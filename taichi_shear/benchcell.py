@@ -18,9 +18,10 @@ def cell_size(n: int) -> tuple[float, float]:
 
 
 def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
-                n: int = PAPER_N, sort_every: int = -1):
+                n: int = PAPER_N, sort_every: int = -1, free_flight: bool = True):
     """Validated Params of the benchmark cell with n flowing spheres (e = 0.7, kn = 2e5);
-    ``sort_every``: run.sort_every (-1: the default, automatic)."""
+    ``sort_every``: run.sort_every (-1: the default, automatic); ``free_flight``:
+    run.free_flight (the default, on)."""
     from .params import Params
 
     lx, lz = cell_size(n)
@@ -32,6 +33,6 @@ def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
         "contact": {"kn": 2e5, "e": 0.7},
         "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
                 "skin": skin, "progress": False, "steps_per_launch": 1000,
-                "sort_every": sort_every},
+                "sort_every": sort_every, "free_flight": free_flight},
     })
     return p.validate()

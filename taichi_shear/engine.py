@@ -46,6 +46,11 @@ Two modes run the same per-sphere functions:
 * ``parallel`` (GPU, or several CPU threads): one step is a few parallel top-level loops over a
   full neighbour list, each sphere summing its own force (no atomics, no races).
 
+With ``free_flight`` (``run.free_flight``, the default) positions live on a grid of the cell
+(Integrator.step_of) and the serial mode with one thread runs the lazy schedule of
+freeflight.py (``lazy``): the same steps, bit for bit, touching only the spheres and pairs that
+can change (a few dozen of each a step in the paper's cell).
+
 The trajectory is bit-identical run to run and between the two modes (serial with one thread):
 rows of the list are sorted by index and every sphere receives its force terms in the same order
 (flat walls, then partners by increasing index); the forces do not depend on when the list was

@@ -529,8 +529,16 @@ class Params:
         parameter the saved dict lacks was added after the run was made, and takes the value
         it had in effect then (:data:`LEGACY_DEFAULTS`), not today's default."""
         data = {sec: dict(vals) for sec, vals in data.items()}
+        kind = data.get("scene", {}).get("kind", "shear")
+        if "scene" in data and kind in SCENE_KIND_FIELDS:
+            # a run saved before the kinds' parameters were told apart wrote every kind's; the
+            # others' had no effect on it
+            data["scene"] = {k: v for k, v in data["scene"].items()
+                             if k == "kind" or k in SCENE_KIND_FIELDS[kind]}
         for name, value in LEGACY_DEFAULTS.items():
             sec, key = name.split(".")
+            if sec == "scene" and key not in SCENE_KIND_FIELDS.get(kind, ()):
+                continue  # another kind's parameter (the placement is the shear cell's)
             if sec in data:
                 data[sec].setdefault(key, value)
         return cls.from_dict(data)
@@ -551,10 +559,12 @@ trajectory or the measurements' layout and must equal the checkpoint's."""
 LEGACY_DEFAULTS = {
     "scene.placement": "lattice", "scene.init": "rest", "run.history_window": 0,
     "run.steady_slip_drift": None, "run.steady_nu_drift": None, "run.sort_every": 0,
+    "run.free_flight": False,
 }
 """What a saved run made before these parameters existed had in effect: the lattice start and
 the start at rest (the defaults until random placement and the linear start replaced them),
-no profile history and no profile bounds in the steady criterion."""
+no profile history and no profile bounds in the steady criterion, positions off the grid (before
+the free flight)."""
 
 
 def trajectory_diff(old: dict, new: Params) -> list[tuple[str, Any, Any]]:

@@ -41,13 +41,15 @@ LAMMPS_SKIN = 0.1
 """LAMMPS's neighbour skin (d): the peer's fastest setting on this cell (its bench.sh)."""
 CONFIGS = (
     ("taichi-shear serial, 1 thread", "serial", 1, ()),
+    ("taichi-shear serial, 1 thread, step by step", "serial", 1, ("--no-free-flight",)),
     ("taichi-shear serial, team of 2", "serial", 2, ()),
     ("taichi-shear parallel, 2 threads", "parallel", 2, ()),
     ("taichi-shear serial, 1 thread, spheres shuffled, never sorted", "serial", 1,
      ("--shuffle", "--sort-every", "0")),
 )
 """(label, mode, threads, extra bench flags) of the timed taichi-shear configurations: the
-last one is the memory order a long run would reach without the spatial sort."""
+second is the engine before the free flight (run.free_flight = false), the last the memory
+order a long run would reach without the spatial sort."""
 
 LAMMPS_MEMORY = re.compile(r"Per MPI rank memory allocation \(min/avg/max\) = "
                            r"[\d.]+ \| ([\d.]+) \| [\d.]+ Mbytes")
@@ -64,7 +66,7 @@ def time_taichi(n: int, mode: str, threads: int, extra: tuple, steps: int,
     cmd = [sys.executable, "-m", "taichi_shear.bench", "--no-lammps", "--no-jit", "--no-launch",
            "--no-render", "--no-measure", "--n", str(n), "--mode", mode, "--threads",
            str(threads), "--skin", str(skin), "--steps", str(steps), "--equil", str(steps),
-           "--repeats", "1", *extra]
+           "--repeats", "1", "--no-stepping", *extra]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     rate, mem = REPEAT_LINE.search(r.stdout), MEMORY_LINE.search(r.stdout)
     if not rate:

@@ -33,6 +33,28 @@ def sim_factory():
     return make_sim
 
 
+def check_departs(ref, weak, steps: int) -> None:
+    """A run with a weakened bound (``weak``) must not be the reference's: either the overlap
+    guard stops it, or after ``steps`` steps its positions differ from ``ref``'s by > 1e-6 d."""
+    import numpy as np
+
+    from taichi_shear.simulation import SimulationError
+
+    ref.run(steps)
+    try:
+        weak.run(steps)
+    except SimulationError as exc:
+        assert "overlap" in str(exc)
+        return
+    assert np.max(np.abs(ref.engine.positions() - weak.engine.positions())) > 1e-6
+
+
+@pytest.fixture
+def departs():
+    """:func:`check_departs`, for the tests that weaken a bound to show it is needed."""
+    return check_departs
+
+
 # ------------------------------------------------------------------ pytest-xdist workers
 # The README's test command runs a worker per core (pytest-xdist, `-n auto`): most tests use one core
 # (compiling kernels, one thread stepping, EKT solves). A test marked `whole_machine` needs

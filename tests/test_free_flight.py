@@ -16,7 +16,7 @@ import pytest
 from taichi_shear import freeflight, neighbors
 from taichi_shear.benchcell import make_params
 from taichi_shear.params import Params
-from taichi_shear.simulation import Simulation, SimulationError
+from taichi_shear.simulation import Simulation
 
 STEPS = 100_000  # 12 d/V of the paper's cell: every sphere collides many times
 
@@ -71,7 +71,7 @@ def test_free_flight_in_a_periodic_box(monkeypatch):
 
 
 @pytest.mark.parametrize("hook,scale", [("bound", 0.0), ("closing", 0.3)])
-def test_weakened_bounds_are_caught(monkeypatch, hook, scale):
+def test_weakened_bounds_are_caught(monkeypatch, departs, hook, scale):
     """BOUND_SCALE 0: the lazy spheres no longer age the list, which then misses pairs that
     close in (a dilute box, where most spheres are in free flight most of the time);
     CLOSING_SCALE 0.3: a pair's check comes after its contact began (the paper's cell)."""
@@ -83,13 +83,7 @@ def test_weakened_bounds_are_caught(monkeypatch, hook, scale):
         ref = paper_cell(monkeypatch, False)
         monkeypatch.setattr(neighbors, "CLOSING_SCALE", scale)
         weak = paper_cell(monkeypatch, True)
-    ref.run(20_000)
-    try:
-        weak.run(20_000)
-    except SimulationError as exc:
-        assert "overlap" in str(exc)
-        return
-    assert np.max(np.abs(ref.engine.positions() - weak.engine.positions())) > 1e-6
+    departs(ref, weak, 20_000)
 
 
 def test_the_grid_is_rounding_against_positions_off_it(monkeypatch):

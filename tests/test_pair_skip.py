@@ -8,7 +8,7 @@ import pytest
 
 from taichi_shear import neighbors
 from taichi_shear.benchcell import make_params
-from taichi_shear.simulation import Simulation, SimulationError
+from taichi_shear.simulation import Simulation
 
 STEPS = 100_000  # 12 d/V of the paper's cell: every sphere collides many times
 
@@ -42,15 +42,7 @@ def test_skipping_pairs_changes_nothing_over_1e5_steps(monkeypatch, threads, ste
     assert np.mean(arm > fast.engine.closing[None]) > 0.5
 
 
-def test_a_weakened_closing_bound_misses_contacts(monkeypatch):
+def test_a_weakened_closing_bound_misses_contacts(monkeypatch, departs):
     """At 0.3 of the proven bound a pair's check comes after its contact began: the overlap
     grows unseen until the overlap guard stops the run, or the trajectory departs."""
-    ref = paper_cell(monkeypatch, False)
-    weak = paper_cell(monkeypatch, True, scale=0.3)
-    ref.run(20_000)
-    try:
-        weak.run(20_000)
-    except SimulationError as exc:
-        assert "overlap" in str(exc)
-        return
-    assert np.max(np.abs(ref.engine.positions() - weak.engine.positions())) > 1e-6
+    departs(paper_cell(monkeypatch, False), paper_cell(monkeypatch, True, scale=0.3), 20_000)

@@ -107,3 +107,17 @@ def test_a_scene_file_written_from_params_reads_back_the_same():
     f = __import__("tempfile").mktemp(suffix=".toml")
     open(f, "w").write(to_toml(p))
     assert load_toml(f).validate().to_dict() == p.to_dict()
+
+
+def test_a_saved_run_keeps_what_was_in_effect_when_it_was_made():
+    """A run saved before a parameter existed gets the value it ran with (LEGACY_DEFAULTS: the
+    engine before the free flight, off the position grid), and a saved simple-shear run that
+    wrote every kind's scene parameters (before the kinds were told apart) still loads: the
+    shear cell's placement and start had no effect on it."""
+    old = Params.from_dict({"scene": {"kind": "simple_shear", "n": 500, "phi": 0.3}}).to_dict()
+    del old["run"]["free_flight"]
+    old["scene"].update({"init": "rest", "psi": "pi/5"})
+    p = Params.from_saved(old).validate()
+    assert p.run.free_flight is False
+    assert p.scene.kind == "simple_shear" and p.scene.n == 500
+    assert Params().run.free_flight is True  # a new run's default
