@@ -98,9 +98,9 @@ class FreeFlight:
         self.hot = reuse.field(ti.i32, npair)          # pairs in contact at their last check
         self.popped = reuse.field(ti.i32, npair)
         self.due = reuse.field(ti.i32, npair)
-        # counts and scalars: active, incoming, hot, popped, due; the first bucket not yet
-        # emptied; whether the next forces check every pair; buckets per d of travel; the bound
-        self.ff_n = reuse.field(ti.i32, 5)
+        # counts (active, incoming, hot, popped) and scalars: the first bucket not yet emptied;
+        # whether the next forces check every pair; buckets per d of travel; the bound
+        self.ff_n = reuse.field(ti.i32, 4)
         # counters since the engine was made: buckets visited, pairs filed again, pairs
         # checked, event visits, events fired, active drifts, steps (free_flight_stats)
         self.ff_stat = reuse.field(ti.i64, 8)
