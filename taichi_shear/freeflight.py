@@ -116,7 +116,7 @@ class FreeFlight:
     def free_flight_stats(self) -> dict:
         """What the lazy schedule did since the engine was made: per step, the flowing spheres
         drifted and the pairs checked (a list build's or a launch's full pass included), and
-        the events fired (folds and exits from the quiet region)."""
+        the flowing spheres' events (exits from the quiet region in free flight)."""
         s = self.ff_stat.to_numpy()
         steps = max(int(s[6]), 1)
         return {"steps": int(s[6]), "drifts_per_step": s[5] / steps,
@@ -259,7 +259,6 @@ class FreeFlight:
             nxt = self.ev_next[i]
             self.ff_stat[3] += 1
             if self.ev_due[i] <= step:
-                self.ff_stat[4] += 1
                 self.ff_unschedule(i)
                 self.ff_catch_up(i, step - 1)
                 if i >= self.n_flow:
@@ -268,6 +267,7 @@ class FreeFlight:
                     self.ff_schedule(i, step + self.ff_exit(self.x[i], self.step_of(self.v[i]),
                                                             True))
                 else:
+                    self.ff_stat[4] += 1
                     self.ff_activate(i)
             i = nxt
 
@@ -376,18 +376,17 @@ class FreeFlight:
             self.pb_file(p)
 
     @ti.func
-    def ff_forces_all(self, step):
-        """Every listed pair in order (after a build or at a launch's start): the buckets and
-        the hot pairs started again, with buckets as wide as the last step's closing travel."""
+    def ff_restart_buckets(self):
+        """Before every listed pair is checked (after a build or at a launch's start): the
+        buckets and the hot pairs started again, the buckets as wide as the last step's
+        closing travel.  Returns the number of pairs."""
         self.pb_per[None] = 1.0 / ti.max(self.last_closing[None], MIN_BUCKET)
         self.pb_base[None] = ti.cast(ti.floor(self.closing[None] * self.pb_per[None]), ti.i64)
         for b in range(PAIR_RING):
             self.pb_head[b] = -1
         self.ff_n[2] = 0
-        self.ff_stat[2] += self.nl.n_pairs[None]
-        for p in range(self.nl.n_pairs[None]):
-            self.ff_check(p, step)
         self.ff_full[None] = 0
+        return self.nl.n_pairs[None]
 
     @ti.func
     def ff_probe(self, p, step):
@@ -438,12 +437,19 @@ class FreeFlight:
     @ti.func
     def ff_forces(self, step):
         """The forces of ``step``: the due pairs measured, then the contacts (the hot pairs
-        and the new ones) in increasing order, the step-by-step summation order."""
-        if self.ff_full[None] != 0:
-            self.ff_forces_all(step)
+        and the new ones) in increasing order, the step-by-step summation order; or, after a
+        build or at a launch's start, every listed pair in order.  (One call of ff_check: each
+        call site is compiled apart, and compile time grows faster than the kernel.)"""
+        full = self.ff_full[None]
+        k = 0
+        checked = 0  # pairs measured here (ff_probe counts the due ones it measures)
+        if full != 0:
+            k = self.ff_restart_buckets()
+            checked = k
         else:
             self.ff_pop_due(step)
             n_pop, n_hot = self.ff_n[3], self.ff_n[2]
+            checked = n_hot
             self.sort_ids(self.popped, n_pop)  # the new contacts: a few a step
             a, b, k = 0, 0, 0
             while a < n_hot or b < n_pop:
@@ -458,9 +464,9 @@ class FreeFlight:
                     b += 1
                 k += 1
             self.ff_n[2] = 0
-            self.ff_stat[2] += n_hot
-            for q in range(k):
-                self.ff_check(self.due[q], step)
+        self.ff_stat[2] += checked
+        for q in range(k):
+            self.ff_check(q if full != 0 else self.due[q], step)
 
     # ------------------------------------------------------------------ the schedule
     @ti.func
@@ -479,13 +485,16 @@ class FreeFlight:
         self.ff_n[1] = 0
         self.ff_n[2] = 0
         g = ti.cast(0.0, ti.f64)
+        b = ti.cast(0.0, ti.f64)
         for i in range(self.n_flow, self.n_all):
             self.ff_lazy[i] = 1
             self.ff_anchor[i] = s0
-            self.ff_schedule(i, s0 + self.ff_exit(self.x[i], self.step_of(self.v[i]), True))
+            # its first drift comes as an event, which files its next (one ff_exit call site)
+            self.ff_schedule(i, s0 + 1)
             g = ti.max(g, ti.sqrt(ti.cast(self.flow_deviation2(self.x[i], self.v[i]), ti.f64)))
+            b = ti.max(b, self.ff_growth(self.v[i]))
         self.ff_g[None] = g
-        self.ff_b[None] = 0.0
+        self.ff_b[None] = b
         self.ff_full[None] = 1
 
     @ti.func
