@@ -468,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nratio free flight / step by step = {med / statistics.median(step_rates):.2f}")
     if best:
         print(f"ratio taichi / best LAMMPS = {med / best:.2f} (target >= 4)")
-    if getattr(sim.engine, "lazy", False):
+    if sim.engine.lazy:
         st = sim.engine.free_flight_stats()
         print(f"free flight: {st['drifts_per_step']:.1f} of {n} flowing spheres drifted and "
               f"{st['pairs_checked_per_step']:.1f} of {int(sim.engine.nl.n_pairs[None]):,} listed "

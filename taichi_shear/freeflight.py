@@ -101,9 +101,9 @@ class FreeFlight:
         # counts (active, incoming, hot, popped) and scalars: the first bucket not yet emptied;
         # whether the next forces check every pair; buckets per d of travel; the bound
         self.ff_n = reuse.field(ti.i32, 4)
-        # counters since the engine was made: buckets visited, pairs filed again, pairs
-        # checked, event visits, events fired, active drifts, steps (free_flight_stats)
-        self.ff_stat = reuse.field(ti.i64, 8)
+        # counters since the engine was made (free_flight_stats): buckets visited, pairs filed
+        # again, pairs checked, flowing spheres' events, active drifts, steps
+        self.ff_stat = reuse.field(ti.i64, 6)
         self.pb_base = reuse.field(ti.i64, ())
         self.ff_full = reuse.field(ti.i32, ())
         self.pb_per = reuse.field(ti.f64, ())
@@ -111,17 +111,16 @@ class FreeFlight:
         self.ff_b = reuse.field(ti.f64, ())
         self.ff_s0 = reuse.field(ti.i64, ())
         self.ff_end = reuse.field(ti.i64, ())
-        self.last_closing = reuse.field(ti.f64, ())
 
     def free_flight_stats(self) -> dict:
         """What the lazy schedule did since the engine was made: per step, the flowing spheres
         drifted and the pairs checked (a list build's or a launch's full pass included), and
         the flowing spheres' events (exits from the quiet region in free flight)."""
         s = self.ff_stat.to_numpy()
-        steps = max(int(s[6]), 1)
-        return {"steps": int(s[6]), "drifts_per_step": s[5] / steps,
+        steps = max(int(s[5]), 1)
+        return {"steps": int(s[5]), "drifts_per_step": s[4] / steps,
                 "pairs_checked_per_step": s[2] / steps, "buckets_per_step": s[0] / steps,
-                "filed_again_per_step": s[1] / steps, "events": int(s[4])}
+                "filed_again_per_step": s[1] / steps, "events": int(s[3])}
 
     # ------------------------------------------------------------------ lazy positions
     @ti.func
@@ -229,16 +228,16 @@ class FreeFlight:
             self.ev_due[i] = -1
 
     @ti.func
-    def ff_make_lazy(self, i, step, x, v):
-        """Flowing sphere i, just moved along its quiet path to x at ``step``, goes lazy: its
-        event, and its term in the deviation bound."""
+    def ff_make_lazy(self, i, step, v, x, dev2):
+        """Flowing sphere i, just moved along its quiet path to x at ``step`` (velocity v,
+        |v - u_ref(y)|^2 = dev2), goes lazy: its event, and its term in the deviation bound."""
         self.ff_lazy[i] = 1
         self.ff_anchor[i] = step
         self.ff_schedule(i, step + self.ff_exit(x, self.step_of(v), False))
         b = ti.max(self.ff_b[None], self.ff_growth(v))
         self.ff_b[None] = b
-        w = ti.sqrt(ti.cast(self.flow_deviation2(x, v), ti.f64))
-        self.ff_g[None] = ti.max(self.ff_g[None], w - b * ti.cast(step - self.ff_s0[None], ti.f64))
+        self.ff_g[None] = ti.max(self.ff_g[None],
+                                 ti.sqrt(dev2) - b * ti.cast(step - self.ff_s0[None], ti.f64))
 
     @ti.func
     def ff_activate(self, i):
@@ -257,7 +256,6 @@ class FreeFlight:
         i = self.ev_head[slot]
         while i >= 0:
             nxt = self.ev_next[i]
-            self.ff_stat[3] += 1
             if self.ev_due[i] <= step:
                 self.ff_unschedule(i)
                 self.ff_catch_up(i, step - 1)
@@ -267,7 +265,7 @@ class FreeFlight:
                     self.ff_schedule(i, step + self.ff_exit(self.x[i], self.step_of(self.v[i]),
                                                             True))
                 else:
-                    self.ff_stat[4] += 1
+                    self.ff_stat[3] += 1
                     self.ff_activate(i)
             i = nxt
 
@@ -328,13 +326,14 @@ class FreeFlight:
         path go lazy.  Returns their largest |v - u_ref(y)|^2 (V^2, f64)."""
         w2 = ti.cast(0.0, ti.f64)
         m = 0
-        self.ff_stat[5] += self.ff_n[0]
+        self.ff_stat[4] += self.ff_n[0]
         for k in range(self.ff_n[0]):
             i = self.act[k]
             x, v, quiet = self.drift_one(i, kick, 0)
-            w2 = ti.max(w2, ti.cast(self.flow_deviation2(x, v), ti.f64))
+            dev2 = ti.cast(self.flow_deviation2(x, v), ti.f64)
+            w2 = ti.max(w2, dev2)
             if quiet:
-                self.ff_make_lazy(i, step, x, v)
+                self.ff_make_lazy(i, step, v, x, dev2)
             else:
                 self.act[m] = i
                 m += 1
@@ -356,31 +355,23 @@ class FreeFlight:
     def ff_check(self, p, step):
         """Listed pair p at ``step``: caught up and checked when due (as listed_pair_force: a
         contact's force, else its arm), then kept as hot (a contact) or filed again."""
-        c = self.closing[None]
-        if c >= self.nl.pair_arm[p]:
-            i, j = self.nl.pair_i[p], self.nl.pair_j[p]
-            self.ff_catch_up(i, step)
-            self.ff_catch_up(j, step)
-            xi = self.x[i]
-            r2 = self.pair_displacement(xi, self.x[j], 0).norm_sqr()
-            if r2 < self.sigma * self.sigma:
-                self.pair_force(i, j, xi, True, 0)
+        if self.closing[None] >= self.nl.pair_arm[p]:
+            if self.ff_probe(p, step):
+                i, j = self.nl.pair_i[p], self.nl.pair_j[p]
+                self.pair_force(i, j, self.x[i], True, 0)
                 self.ff_activate(i)
                 self.ff_activate(j)
                 self.hot[self.ff_n[2]] = p
                 self.ff_n[2] += 1
-            else:
-                self.nl.pair_arm[p] = c + (ti.sqrt(ti.cast(r2, ti.f64)) - self.sigma)
-                self.pb_file(p)
         else:
             self.pb_file(p)
 
     @ti.func
-    def ff_restart_buckets(self):
+    def ff_restart_buckets(self, w2):
         """Before every listed pair is checked (after a build or at a launch's start): the
-        buckets and the hot pairs started again, the buckets as wide as the last step's
-        closing travel.  Returns the number of pairs."""
-        self.pb_per[None] = 1.0 / ti.max(self.last_closing[None], MIN_BUCKET)
+        buckets and the hot pairs started again, the buckets as wide as this step's closing
+        travel (w2: its largest |v - u_ref|^2).  Returns the number of pairs."""
+        self.pb_per[None] = 1.0 / ti.max(self.closing_step(w2), MIN_BUCKET)
         self.pb_base[None] = ti.cast(ti.floor(self.closing[None] * self.pb_per[None]), ti.i64)
         for b in range(PAIR_RING):
             self.pb_head[b] = -1
@@ -397,7 +388,6 @@ class FreeFlight:
         self.ff_catch_up(j, step)
         r2 = self.pair_displacement(self.x[i], self.x[j], 0).norm_sqr()
         touch = 0
-        self.ff_stat[2] += 1
         if r2 < self.sigma * self.sigma:
             touch = 1
         else:
@@ -424,6 +414,7 @@ class FreeFlight:
             while p >= 0:
                 nxt = self.pb_next[p]
                 if c >= self.nl.pair_arm[p]:
+                    self.ff_stat[2] += 1
                     if self.ff_probe(p, step):
                         self.popped[n] = p
                         n += 1
@@ -435,16 +426,16 @@ class FreeFlight:
         self.ff_n[3] = n
 
     @ti.func
-    def ff_forces(self, step):
+    def ff_forces(self, step, w2):
         """The forces of ``step``: the due pairs measured, then the contacts (the hot pairs
         and the new ones) in increasing order, the step-by-step summation order; or, after a
         build or at a launch's start, every listed pair in order.  (One call of ff_check: each
         call site is compiled apart, and compile time grows faster than the kernel.)"""
         full = self.ff_full[None]
         k = 0
-        checked = 0  # pairs measured here (ff_probe counts the due ones it measures)
+        checked = 0  # pairs given to ff_check (ff_pop_due counts the due ones it measured)
         if full != 0:
-            k = self.ff_restart_buckets()
+            k = self.ff_restart_buckets(w2)
             checked = k
         else:
             self.ff_pop_due(step)
@@ -512,7 +503,6 @@ class FreeFlight:
                 w2 = ti.max(self.ff_drift_active(s > 0, now), self.ff_lazy_bound2(now))
                 drifted = now
                 self.rebuild_now[None] = self.age_list(w2)
-                self.last_closing[None] = self.closing_step(w2)
                 self.decision[None] = self.status[None]
                 if self.decision[None] == OK and self.rebuild_now[None] != 0:
                     self.ff_catch_up_all(now)
@@ -520,9 +510,9 @@ class FreeFlight:
                     self.ff_full[None] = 1
                     self.decision[None] = self.status[None]
                 if self.decision[None] == OK:
-                    self.ff_forces(now)
+                    self.ff_forces(now, w2)
                     self.steps[None] += 1
-                    self.ff_stat[6] += 1
+                    self.ff_stat[5] += 1
                     self.decision[None] = self.status[None]
         self.ff_catch_up_all(drifted)
         if self.decision[None] == OK and self.steps[None] == s0 + nsteps and nsteps > 0:
