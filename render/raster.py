@@ -15,6 +15,8 @@ in d, image sizes in pixels.
 import numpy as np
 import taichi as ti
 
+from taichi_shear.oriented import data_oriented
+
 BACKGROUND = (1.0, 1.0, 1.0)
 AMBIENT = 0.35
 """Fraction of a sphere's colour shown where the light does not reach."""
@@ -24,7 +26,7 @@ EMPTY = 2**63 - 1
 """Key of a pixel no sphere covers."""
 
 
-@ti.data_oriented
+@data_oriented
 class Raster:
     """Image and depth fields of width x height pixels for up to ``capacity`` spheres."""
 

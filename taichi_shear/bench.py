@@ -168,27 +168,54 @@ def measure_jit(args) -> dict:
 
 def measurement_cost(sim, steps: int, repeats: int) -> dict:
     """Median steps/s without measurements, with the default Measurements on the device (the
-    default) and with them through NumPy snapshots, runs interleaved: {"without", "device",
-    "numpy"}."""
+    default) and with them through NumPy snapshots, runs interleaved after one untimed run of
+    each (the samplers' compile out of the figures): {"without", "device", "numpy",
+    "sample_s"}.  ``sample_s`` is the device sampler's own time per profile interval (s): its
+    series rows and one slice row, called directly on the current state, the copy-out to the
+    host amortised over a buffer; beside the interleaved runs it gives the overhead without
+    the machine's drift."""
     from .observers import Measurements
     from .params import RunParams
 
     d = RunParams()
     bare = list(sim.observers)
     sets = {"without": bare}
+    sampler = None
     for label, device in (("device", True), ("numpy", False)):
         sim.observers = list(bare)
-        Measurements(sim, d.slices, d.series_every, d.profile_every, 0,
-                     history_every=d.history_window * d.profile_every, device=device)
+        m = Measurements(sim, d.slices, d.series_every, d.profile_every, 0,
+                         history_every=d.history_window * d.profile_every, device=device)
+        sampler = m if device else sampler
         sets[label] = list(sim.observers)
     sim.observers = bare
-    return _interleaved_rates(sim, sets, steps, repeats)
+    out = _interleaved_rates(sim, sets, steps, repeats, warm=d.profile_every)
+    sampler.sync()  # its rows copied out before the timing below refills its buffer
+    out["sample_s"] = sampler_time(sampler.dev, sim.step, d.profile_every // d.series_every)
+    return out
 
 
-def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
+def sampler_time(dev, step: int, rows_per_profile: int, buffers: int = 20) -> float:
+    """Seconds the DeviceSampler ``dev`` spends per profile interval: ``rows_per_profile``
+    series rows, one of them with the slice fields, then its share of the copy-out of a full
+    buffer; the median over ``buffers`` buffers filled at ``step``."""
+    times = []
+    for _ in range(buffers):
+        t0 = time.perf_counter()
+        for row in range(dev.capacity):
+            dev.sample(row, step, row % rows_per_profile == 0)
+        dev.take(dev.capacity)
+        times.append((time.perf_counter() - t0) * rows_per_profile / dev.capacity)
+    return statistics.median(times)
+
+
+def _interleaved_rates(sim, sets: dict, steps: int, repeats: int, warm: int = 0) -> dict:
     """Median steps/s with each set of observers in ``sets`` (label: observer list), runs
-    alternated so all see the same machine state; leaves the first set attached."""
+    alternated so all see the same machine state, after ``warm`` untimed steps with each set;
+    leaves the first set attached."""
     rates = {label: [] for label in sets}
+    for obs in sets.values():
+        sim.observers = obs
+        sim.run(warm)
     for _ in range(repeats):
         for label, obs in sets.items():
             sim.observers = obs
@@ -495,6 +522,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{mc['device']:,.0f} (overhead {100 * (mc['without'] / mc['device'] - 1):.1f} %); "
               f"through NumPy snapshots {mc['numpy']:,.0f} (overhead "
               f"{100 * (mc['without'] / mc['numpy'] - 1):.1f} %) (medians, interleaved)")
+        per_interval = d.profile_every / mc["without"]
+        print(f"the device sampler alone: {1e3 * mc['sample_s']:.3f} ms per profile interval "
+              f"of {d.profile_every} steps ({1e3 * per_interval:.1f} ms of stepping without "
+              f"measurements): {100 * mc['sample_s'] / per_interval:.1f} % of the run")
     if not args.no_render:
         rc = render_costs(sim, args.steps, args.repeats, tempfile.mkdtemp(prefix="bench-live-"))
         print(f"render: 1280x720 frame of the cell, side view {rc['side']:.3f} s, oblique "

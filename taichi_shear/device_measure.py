@@ -7,10 +7,12 @@ of them), the walls' summed forces, the trapped-sphere counts and the trapping r
 profile sample the slice fields of :func:`taichi_shear.measure.slice_fields` (exact sphere-slab
 volumes, the mass-weighted mean velocity, the temperature, the kinetic stress and the contact
 stress shared among the slices by its branch vector, the dashpot read with the step's
-velocities, as :func:`taichi_shear.measure.contact_list` does).  Each sample is one launch
-(two at a profile step) that writes one row of a buffer on the device; nothing is copied to the
-host until :meth:`take` (the observer calls it when it is read: a file, a checkpoint, the steady
-test), so a run with the measurements on costs little more than one without.
+velocities, as :func:`taichi_shear.measure.contact_list` does).  Each sample writes one row
+of a buffer on the device; nothing is copied to the host until :meth:`take` (the observer
+calls it when it is read: a file, a checkpoint, the steady test), so a run with the
+measurements on costs little more than one without.  A sample is one launch, and in serial
+mode one task: on the CPU each top-level loop of a kernel pays a thread-pool hand-off (tens
+of microseconds), more than the loops' own arithmetic on the paper's cell.
 
 Units: d = 1, rho_p = 1, V = 1.  Sums are in float64 whatever the engine's precision.  The
 formulas are those of :mod:`taichi_shear.measure` (the NumPy reference that reads saved
@@ -25,6 +27,7 @@ import taichi as ti
 
 from . import reuse
 from .measure import FLAT_SEGMENT, PROFILE_FIELDS, TEMPERATURE_SLICES
+from .oriented import data_oriented
 from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME
 
 ROW_T, ROW_WALL, ROW_STEPS, ROW_TRAP_BOTTOM, ROW_TRAP_TOP = 0, 1, 7, 8, 9
@@ -44,7 +47,7 @@ def cap_volume(t):
     return np.pi * (RADIUS * RADIUS * s - s * s * s / 3.0) + 2.0 * np.pi * RADIUS ** 3 / 3.0
 
 
-@ti.data_oriented
+@data_oriented
 class DeviceSampler:
     """Series and slice samples of one engine's shear cell into device buffers (module doc).
 
@@ -80,8 +83,10 @@ class DeviceSampler:
         self.t_count = reuse.field(f64, nt)
         self.t_mom = reuse.vector(3, f64, nt)
         self.t_sum = reuse.field(f64, ())
+        self.t_mean = reuse.vector(3, f64, nt)  # the slices' mean velocities, once a sample
         self.w = reuse.field(f64, ns)
         self.wv = reuse.vector(3, f64, ns)
+        self.u_mean = reuse.vector(3, f64, ns)
         self.kin = reuse.matrix(3, 3, f64, ns)
         self.con = reuse.matrix(3, 3, f64, ns)
         # trapping: the step each sphere got trapped (-1: free), at which wall (1, 2); the
@@ -113,9 +118,10 @@ class DeviceSampler:
         return k0, k1
 
     @ti.func
-    def slab_weight(self, y, k):
-        """Volume (d^3) of the sphere of centre height y inside profile slice k."""
-        return cap_volume((k + 1) * self.dh - y) - cap_volume(k * self.dh - y)
+    def cap_below(self, y, k):
+        """Volume (d^3) of the sphere of centre height y below slice k's lower face, k * dh:
+        slice k holds cap_below(y, k + 1) - cap_below(y, k) (measure.slice_fields' weights)."""
+        return cap_volume(k * self.dh - y)
 
     @ti.func
     def trap_status(self, y):
@@ -127,37 +133,124 @@ class DeviceSampler:
             s = 2
         return s
 
-    # ------------------------------------------------------------------ series
+    # ------------------------------------------------------------------ one sample
     @ti.kernel
-    def _series_row(self, row: ti.i32, step: ti.i64):
-        ti.loop_config(serialize=self.serial)
+    def _row(self, row: ti.i32, step: ti.i64, slices: ti.i32):
+        """Series row ``row`` at ``step``, and its profile row if ``slices``: in serial mode
+        one task (each top-level loop of a kernel pays a thread-pool hand-off on the CPU,
+        more than these loops' arithmetic on the paper's cell), in parallel mode a loop per
+        pass."""
+        if ti.static(self.serial):
+            ti.loop_config(serialize=True)  # a serial task runs on the launching thread
+            for _ in range(1):
+                self._clear(row, slices)
+                for i in range(self.n_flow):
+                    self._first_pass(i, slices)
+                self._means(slices)
+                for i in range(self.n_flow):
+                    self._second_pass(i, row, step, slices)
+                if slices:
+                    for i in range(self.n_flow):
+                        self._contacts_of(i)
+                self._finish(row, slices)
+        else:
+            for _ in range(1):
+                self._clear(row, slices)
+            for i in range(self.n_flow):
+                self._first_pass(i, slices)
+            for _ in range(1):
+                self._means(slices)
+            for i in range(self.n_flow):
+                self._second_pass(i, row, step, slices)
+            for i in range(self.n_flow):
+                if slices:
+                    self._contacts_of(i)
+            for _ in range(1):
+                self._finish(row, slices)
+
+    @ti.func
+    def _clear(self, row, slices):
+        """Zero the scratch sums (the slabs' if ``slices``) and the row's trapped counts."""
+        zero = ti.Matrix.zero(ti.f64, 3, 3)
         for k in range(TEMPERATURE_SLICES):
             self.t_count[k] = 0.0
             self.t_mom[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
-            if k == 0:
-                self.t_sum[None] = 0.0
-                self.series[row, ROW_TRAP_BOTTOM] = 0.0
-                self.series[row, ROW_TRAP_TOP] = 0.0
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_flow):
-            x, v = self.sphere(i)
-            k = self.t_slice(x[1])
-            self.t_count[k] += 1.0
-            self.t_mom[k] += v
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_flow):
-            x, v = self.sphere(i)
-            k = self.t_slice(x[1])
-            fluct = v - self.t_mom[k] / ti.max(self.t_count[k], 1.0)
-            self.t_sum[None] += fluct.dot(fluct)
-            self.track_trapping(i, self.trap_status(x[1]), step, row)
-        ti.loop_config(serialize=self.serial)
-        for _ in range(1):
-            self.series[row, ROW_T] = self.t_sum[None] / (3.0 * ti.max(self.n_flow, 1))
-            for w in ti.static(range(2)):
-                for c in ti.static(range(3)):
-                    self.series[row, ROW_WALL + 3 * w + c] = self.eng.wall_force[w][c]
-            self.series[row, ROW_STEPS] = ti.cast(self.eng.steps[None], ti.f64)
+        self.t_sum[None] = 0.0
+        self.series[row, ROW_TRAP_BOTTOM] = 0.0
+        self.series[row, ROW_TRAP_TOP] = 0.0
+        if slices:
+            for k in range(self.ns):
+                self.w[k] = 0.0
+                self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+                self.kin[k] = zero
+                self.con[k] = zero
+
+    @ti.func
+    def _first_pass(self, i, slices):
+        """Sphere i into its temperature slice's count and momentum, and (``slices``) its
+        volume and momentum into the profile slabs it overlaps."""
+        x, v = self.sphere(i)
+        k = self.t_slice(x[1])
+        self.t_count[k] += 1.0
+        self.t_mom[k] += v
+        if slices:
+            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
+            below = self.cap_below(x[1], k0)
+            for kk in range(k0, k1 + 1):
+                up = self.cap_below(x[1], kk + 1)
+                w = up - below  # the sphere's volume in slab kk
+                below = up
+                self.w[kk] += w
+                self.wv[kk] += w * v
+
+    @ti.func
+    def _means(self, slices):
+        """The temperature slices' and (``slices``) the profile slabs' mean velocities."""
+        for k in range(TEMPERATURE_SLICES):
+            self.t_mean[k] = self.t_mom[k] / ti.max(self.t_count[k], 1.0)
+        if slices:
+            for k in range(self.ns):
+                if self.w[k] > 0.0:
+                    self.u_mean[k] = self.wv[k] / self.w[k]
+
+    @ti.func
+    def _second_pass(self, i, row, step, slices):
+        """Sphere i's velocity fluctuation about its temperature slice's mean, its trapping,
+        and (``slices``) its fluctuations about the slabs' means into the kinetic stress."""
+        x, v = self.sphere(i)
+        fluct = v - self.t_mean[self.t_slice(x[1])]
+        self.t_sum[None] += fluct.dot(fluct)
+        self.track_trapping(i, self.trap_status(x[1]), step, row)
+        if slices:
+            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
+            below = self.cap_below(x[1], k0)
+            for kk in range(k0, k1 + 1):
+                up = self.cap_below(x[1], kk + 1)
+                w = up - below
+                below = up
+                if w > 0.0:
+                    fs = v - self.u_mean[kk]
+                    self.kin[kk] += w * fs.outer_product(fs)
+
+    @ti.func
+    def _contacts_of(self, i):
+        """The contacts of flowing sphere i's list: each flowing pair once, and wall partners."""
+        for m in range(self.eng.nl.count[i]):
+            j = self.eng.nl.nbr[i, m]
+            if j > i:
+                self.add_contact(i, j)
+
+    @ti.func
+    def _finish(self, row, slices):
+        """The row's temperature, wall forces and step counter; the profile row if ``slices``."""
+        self.series[row, ROW_T] = self.t_sum[None] / (3.0 * ti.max(self.n_flow, 1))
+        for w in ti.static(range(2)):
+            for c in ti.static(range(3)):
+                self.series[row, ROW_WALL + 3 * w + c] = self.eng.wall_force[w][c]
+        self.series[row, ROW_STEPS] = ti.cast(self.eng.steps[None], ti.f64)
+        if slices:
+            for k in range(self.ns):
+                self.write_profile(row, k)
 
     @ti.func
     def track_trapping(self, i, status, step, row):
@@ -177,43 +270,6 @@ class DeviceSampler:
             else:
                 self.series[row, ROW_TRAP_TOP] += 1.0
         self.trap_since[i] = since
-
-    # ------------------------------------------------------------------ slices
-    @ti.kernel
-    def _profile_row(self, row: ti.i32):
-        zero = ti.Matrix.zero(ti.f64, 3, 3)
-        ti.loop_config(serialize=self.serial)
-        for k in range(self.ns):
-            self.w[k] = 0.0
-            self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
-            self.kin[k] = zero
-            self.con[k] = zero
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_flow):  # volumes and momenta
-            x, v = self.sphere(i)
-            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
-            for k in range(k0, k1 + 1):
-                w = self.slab_weight(x[1], k)
-                self.w[k] += w
-                self.wv[k] += w * v
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_flow):  # velocity fluctuations about the slice's mean
-            x, v = self.sphere(i)
-            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
-            for k in range(k0, k1 + 1):
-                w = self.slab_weight(x[1], k)
-                if w > 0.0:
-                    fluct = v - self.wv[k] / self.w[k]
-                    self.kin[k] += w * fluct.outer_product(fluct)
-        ti.loop_config(serialize=self.serial)
-        for i in range(self.n_flow):  # contacts: each flowing pair once, and wall partners
-            for m in range(self.eng.nl.count[i]):
-                j = self.eng.nl.nbr[i, m]
-                if j > i:
-                    self.add_contact(i, j)
-        ti.loop_config(serialize=self.serial)
-        for k in range(self.ns):
-            self.write_profile(row, k)
 
     @ti.func
     def add_contact(self, i, j):
@@ -264,9 +320,7 @@ class DeviceSampler:
         """Fill buffer row ``row`` at this step boundary (the profile row too if ``slices``)."""
         if self.eng.order is not self._order:  # the engine sorted its spheres since the last row
             self.load_trapping(**self.trapping())
-        self._series_row(row, step)
-        if slices:
-            self._profile_row(row)
+        self._row(row, step, int(slices))
 
     def take(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the first ``rows`` series rows (rows, SERIES_WIDTH) and profile rows

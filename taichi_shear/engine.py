@@ -68,6 +68,7 @@ from .freeflight import FreeFlight, position_quantum
 from .integrate import Integrator
 from .neighbors import ListLifecycle, reference_shear  # noqa: F401  (re-exported)
 from .ordering import SphereOrder
+from .oriented import data_oriented
 from .space import EngineSpace
 from .state import (  # noqa: F401  (re-exported: the driver and the tests read them here)
     ERR_FAST,
@@ -90,7 +91,7 @@ MODES = UNIT_MODES  # the stepping modes (units.MODES)
 QUIET_PATH = True  # False: every sphere's drift takes the full update (a reference for tests)
 
 
-@ti.data_oriented
+@data_oriented
 class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, ListLifecycle, Team,
              FreeFlight):
     """One simulation's engine: its parts (state.py, forces.py, integrate.py, the list's

@@ -9,10 +9,11 @@ import taichi as ti
 
 from . import reuse
 from .contact import normal_force
+from .oriented import data_oriented
 from .state import BOTTOM, ERR_OVERLAP, TOP, is_zero
 
 
-@ti.data_oriented
+@data_oriented
 class ForceAssembly:
     """Pair, wall and buffer functions (a mixin of Engine)."""
 

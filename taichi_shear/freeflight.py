@@ -46,6 +46,7 @@ import math
 import taichi as ti
 
 from . import reuse
+from .oriented import data_oriented
 from .state import OK
 
 LAZY = True
@@ -75,7 +76,7 @@ def position_quantum(scene) -> float:
     return 2.0 ** (k - 52)
 
 
-@ti.data_oriented
+@data_oriented
 class FreeFlight:
     """The lazy schedule's fields and functions (a mixin of Engine)."""
 

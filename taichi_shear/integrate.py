@@ -5,10 +5,11 @@ spheres, and each sphere's deviation from the reference shear flow for the list'
 
 import taichi as ti
 
+from .oriented import data_oriented
 from .state import any_differ, is_zero
 
 
-@ti.data_oriented
+@data_oriented
 class Integrator:
     """Drift and kick functions (a mixin of Engine)."""
 

@@ -23,6 +23,7 @@ import numpy as np
 import taichi as ti
 
 from . import reuse
+from .oriented import data_oriented
 from .space import displacement, displacement_np
 from .state import OVERFLOW
 
@@ -38,7 +39,7 @@ largest coordinate: a stored coordinate moves by dt v plus up to half an ulp a d
 pair's separation is the difference of two of them."""
 
 
-@ti.data_oriented
+@data_oriented
 class NeighborList:
     """Cell grid and Verlet list fields for ``n_flow`` flowing spheres among ``n_all`` spheres.
 
@@ -260,7 +261,7 @@ def brute_force_pairs(
     return pairs
 
 
-@ti.data_oriented
+@data_oriented
 class ListLifecycle:
     """The neighbour list's lifecycle inside the engine (a mixin of Engine): its age against the
     reference shear flow, the decision to rebuild, binning, the build and, in serial mode, the

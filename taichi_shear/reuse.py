@@ -33,6 +33,8 @@ from contextlib import contextmanager
 import numpy as np
 import taichi as ti
 
+from .oriented import data_oriented
+
 MAX_KEPT = 8
 """Objects kept for reuse at most (the oldest free one is dropped beyond it).  Keeping one
 costs no memory: Taichi 1.7 never frees a field (a process that allocated and dropped a
@@ -91,7 +93,7 @@ def _field(desc: tuple, new):
 
 
 # ------------------------------------------------------------------ the zeroing kernel
-@ti.data_oriented
+@data_oriented
 class _Zeroer:
     """One kernel that sets every field of one engine to zero."""
 

@@ -26,6 +26,7 @@ import numpy as np
 import taichi as ti
 
 from . import reuse
+from .oriented import data_oriented
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,7 @@ def displacement_np(xi: np.ndarray, xj: np.ndarray, box, periodic_y: bool,
     return d
 
 
-@ti.data_oriented
+@data_oriented
 class EngineSpace:
     """The engine's view of its box (a mixin of Engine): every displacement, relative velocity
     and wrap of the kernels goes through these functions, which add a sliding box's image offset

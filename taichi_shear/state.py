@@ -13,6 +13,7 @@ import numpy as np
 import taichi as ti
 
 from . import reuse
+from .oriented import data_oriented
 
 # status codes written by the guards (0 = running normally)
 OK = 0
@@ -55,7 +56,7 @@ def _padded(a: np.ndarray, n: int, dtype) -> np.ndarray:
 
 
 
-@ti.data_oriented
+@data_oriented
 class EngineState:
     """State fields and their copies in and out (a mixin of Engine)."""
 

@@ -6,6 +6,7 @@ arrive does for all (named barrier kinds).
 import taichi as ti
 
 from . import reuse
+from .oriented import data_oriented
 from .state import ERR_TEAM, OVERFLOW
 
 # The team kernel's top-level loop gives each member TEAM_SLOT iterations (block_dim), of which
@@ -32,7 +33,7 @@ def team_is_losing(launch_s: float, max_wait_s: float, team: int) -> bool:
     return team > 1 and launch_s > team * (launch_s - max_wait_s)
 
 
-@ti.data_oriented
+@data_oriented
 class Team:
     """Shares and barriers (a mixin of Engine)."""
 
