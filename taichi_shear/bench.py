@@ -23,6 +23,9 @@ import time
 
 from .benchcell import PAPER_N, REPEAT_LINE, cell_size, make_params  # noqa: F401  (the bench's cell)
 
+MEASURE_STEPS = 100_000
+"""Steps of each timed run of the measurements' cost at least: at ~3e5 steps/s a third of a
+second, long next to the machine's millisecond jitter (runs of 20,000 steps spread by +-10 %)."""
 LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (\d+) steps/s")
 
 
@@ -134,6 +137,8 @@ def stepping_twin(sim, args):
                                   args.n, args.sort_every, free_flight=False))
     s = sim.snapshot()
     twin.restore(s.x, s.v, s.acc, s.step, s.wall_sums, s.wall_steps)
+    if not args.bare:
+        default_measurements(twin)
     return twin
 
 
@@ -166,11 +171,23 @@ def measure_jit(args) -> dict:
     return out
 
 
+def default_measurements(sim, device: bool = True):
+    """Attach the shear cell's Measurements at the default intervals (run.slices,
+    series_every, profile_every, history_window), as ``taichi-shear run`` attaches them, on the
+    device or (``device=False``) through NumPy snapshots; returns it."""
+    from .observers import Measurements
+    from .params import RunParams
+
+    d = RunParams()
+    return Measurements(sim, d.slices, d.series_every, d.profile_every, 0,
+                        history_every=d.history_window * d.profile_every, device=device)
+
+
 def measurement_cost(sim, steps: int, repeats: int) -> dict:
     """Median steps/s without measurements, with the default Measurements on the device (the
     default) and with them through NumPy snapshots, runs interleaved after one untimed run of
     each (the samplers' compile out of the figures): {"without", "device", "numpy",
-    "sample_s"}.  ``sample_s`` is the device sampler's own time per profile interval (s): its
+    "observers_share", "sample_s"}.  ``sample_s`` is the device sampler's own time per profile interval (s): its
     series rows and one slice row, called directly on the current state, the copy-out to the
     host amortised over a buffer; beside the interleaved runs it gives the overhead without
     the machine's drift."""
@@ -178,19 +195,20 @@ def measurement_cost(sim, steps: int, repeats: int) -> dict:
     from .params import RunParams
 
     d = RunParams()
-    bare = list(sim.observers)
+    user = list(sim.observers)
+    bare = [o for o in user if not isinstance(o[1], Measurements)]
     sets = {"without": bare}
     sampler = None
     for label, device in (("device", True), ("numpy", False)):
         sim.observers = list(bare)
-        m = Measurements(sim, d.slices, d.series_every, d.profile_every, 0,
-                         history_every=d.history_window * d.profile_every, device=device)
+        m = default_measurements(sim, device)
         sampler = m if device else sampler
         sets[label] = list(sim.observers)
-    sim.observers = bare
+    sim.observers = user
     out = _interleaved_rates(sim, sets, steps, repeats, warm=d.profile_every)
     sampler.sync()  # its rows copied out before the timing below refills its buffer
     out["sample_s"] = sampler_time(sampler.dev, sim.step, d.profile_every // d.series_every)
+    sim.observers = user
     return out
 
 
@@ -210,20 +228,27 @@ def sampler_time(dev, step: int, rows_per_profile: int, buffers: int = 20) -> fl
 
 def _interleaved_rates(sim, sets: dict, steps: int, repeats: int, warm: int = 0) -> dict:
     """Median steps/s with each set of observers in ``sets`` (label: observer list), runs
-    alternated so all see the same machine state, after ``warm`` untimed steps with each set;
-    leaves the first set attached."""
+    alternated so all see the same machine state, after ``warm`` untimed steps with each set,
+    and under "observers_share" each set's share of the timed wall time spent in its observers
+    (Simulation.timings["observers_s"]); leaves the first set attached."""
     rates = {label: [] for label in sets}
+    share = {label: [0.0, 0.0] for label in sets}  # seconds in the observers, seconds in all
     for obs in sets.values():
         sim.observers = obs
         sim.run(warm)
     for _ in range(repeats):
         for label, obs in sets.items():
             sim.observers = obs
-            t0 = time.perf_counter()
+            o0, t0 = sim.timings["observers_s"], time.perf_counter()
             sim.run(steps)
-            rates[label].append(steps / (time.perf_counter() - t0))
+            wall = time.perf_counter() - t0
+            rates[label].append(steps / wall)
+            share[label][0] += sim.timings["observers_s"] - o0
+            share[label][1] += wall
     sim.observers = next(iter(sets.values()))
-    return {label: statistics.median(r) for label, r in rates.items()}
+    out = {label: statistics.median(r) for label, r in rates.items()}
+    out["observers_share"] = {label: o / w for label, (o, w) in share.items()}
+    return out
 
 
 def busy_comparison(args) -> dict:
@@ -239,7 +264,7 @@ def busy_comparison(args) -> dict:
         for _ in range(args.repeats):
             for t in out:
                 cmd = [sys.executable, "-m", "taichi_shear.bench", "--no-lammps", "--no-jit",
-                       "--no-launch", "--no-render", "--no-measure", "--no-stepping",
+                       "--no-launch", "--no-render", "--no-measure", "--no-stepping", "--bare",
                        "--threads", str(t), "--steps", str(args.steps), "--equil",
                        str(args.equil), "--repeats", "1"]
                 r = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
@@ -347,6 +372,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="skip the frame time and live-rendering cost")
     ap.add_argument("--no-measure", action="store_true",
                     help="skip the cost of the measurements at their default intervals")
+    ap.add_argument("--bare", action="store_true",
+                    help="time the engine alone: the main run (and the step-by-step twin) "
+                         "without the default measurements a user's run carries")
     ap.add_argument("--simple-shear", action="store_true",
                     help="also time Lees-Edwards boxes of the same N against the cell")
     ap.add_argument("--accuracy", action="store_true",
@@ -441,11 +469,14 @@ def main(argv: list[str] | None = None) -> int:
           f"a sphere (resident, after set-up and JIT)")
     print(f"taichi: arch {sim.backend['backend']}, mode {sim.mode}, threads {args.threads}, "
           f"free flight {'on' if sim.engine.lazy else 'off'}, "
+          f"{'no measurements (--bare)' if args.bare else 'the default measurements on'}, "
           f"{args.precision}, skin {args.skin}, dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
           f"{sim.dt:.4g}")
     if args.n != PAPER_N and not args.no_lammps and args.lammps_bench:
         print("LAMMPS peer not run: its bench.sh times the paper's cell only")
         args.no_lammps = True
+    if not args.bare:
+        default_measurements(sim)  # timed as a user's run goes: with its measurements
     sim.run(args.equil)
     try:
         script = None if args.no_lammps else find_lammps_bench(args.lammps_bench)
@@ -514,15 +545,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
               f"{jit['warm']:.2f} s")
     if not args.no_measure:
-        mc = measurement_cost(sim, args.steps, args.repeats)
+        mc = measurement_cost(sim, max(args.steps, MEASURE_STEPS), args.repeats)
         d = RunParams()
         print(f"measurements at the default intervals (series every {d.series_every}, profiles "
               f"every {d.profile_every} steps, history rows of {d.history_window}), "
-              f"{args.threads} thread(s): without {mc['without']:,.0f} steps/s; on the device "
+              f"{args.threads} thread(s), runs of {max(args.steps, MEASURE_STEPS):,} steps: without "
+              f"{mc['without']:,.0f} steps/s; on the device "
               f"{mc['device']:,.0f} (overhead {100 * (mc['without'] / mc['device'] - 1):.1f} %); "
               f"through NumPy snapshots {mc['numpy']:,.0f} (overhead "
               f"{100 * (mc['without'] / mc['numpy'] - 1):.1f} %) (medians, interleaved)")
         per_interval = d.profile_every / mc["without"]
+        sh = mc["observers_share"]
+        print(f"time in the observers during those runs: on the device {100 * sh['device']:.1f} %, "
+              f"through NumPy {100 * sh['numpy']:.1f} % of the wall time")
         print(f"the device sampler alone: {1e3 * mc['sample_s']:.3f} ms per profile interval "
               f"of {d.profile_every} steps ({1e3 * per_interval:.1f} ms of stepping without "
               f"measurements): {100 * mc['sample_s'] / per_interval:.1f} % of the run")

@@ -82,12 +82,10 @@ class DeviceSampler:
         # scratch: the temperature's slices by centre, the profile's slab sums
         self.t_count = reuse.field(f64, nt)
         self.t_mom = reuse.vector(3, f64, nt)
-        self.t_sum = reuse.field(f64, ())
-        self.t_mean = reuse.vector(3, f64, nt)  # the slices' mean velocities, once a sample
+        self.t_sq = reuse.field(f64, nt)
         self.w = reuse.field(f64, ns)
         self.wv = reuse.vector(3, f64, ns)
-        self.u_mean = reuse.vector(3, f64, ns)
-        self.kin = reuse.matrix(3, 3, f64, ns)
+        self.wvv = reuse.matrix(3, 3, f64, ns)
         self.con = reuse.matrix(3, 3, f64, ns)
         # trapping: the step each sphere got trapped (-1: free), at which wall (1, 2); the
         # finished trappings' count and summed length (steps)
@@ -136,19 +134,16 @@ class DeviceSampler:
     # ------------------------------------------------------------------ one sample
     @ti.kernel
     def _row(self, row: ti.i32, step: ti.i64, slices: ti.i32):
-        """Series row ``row`` at ``step``, and its profile row if ``slices``: in serial mode
-        one task (each top-level loop of a kernel pays a thread-pool hand-off on the CPU,
-        more than these loops' arithmetic on the paper's cell), in parallel mode a loop per
-        pass."""
+        """Series row ``row`` at ``step``, and its profile row if ``slices``: one pass over the
+        spheres and (``slices``) one over their contacts.  In serial mode the whole sample is
+        one task (each top-level loop of a kernel pays a thread-pool hand-off on the CPU, more
+        than these loops' arithmetic on the paper's cell); in parallel mode a loop per pass."""
         if ti.static(self.serial):
             ti.loop_config(serialize=True)  # a serial task runs on the launching thread
             for _ in range(1):
                 self._clear(row, slices)
                 for i in range(self.n_flow):
-                    self._first_pass(i, slices)
-                self._means(slices)
-                for i in range(self.n_flow):
-                    self._second_pass(i, row, step, slices)
+                    self._sphere_sums(i, row, step, slices)
                 if slices:
                     for i in range(self.n_flow):
                         self._contacts_of(i)
@@ -157,11 +152,7 @@ class DeviceSampler:
             for _ in range(1):
                 self._clear(row, slices)
             for i in range(self.n_flow):
-                self._first_pass(i, slices)
-            for _ in range(1):
-                self._means(slices)
-            for i in range(self.n_flow):
-                self._second_pass(i, row, step, slices)
+                self._sphere_sums(i, row, step, slices)
             for i in range(self.n_flow):
                 if slices:
                     self._contacts_of(i)
@@ -175,62 +166,39 @@ class DeviceSampler:
         for k in range(TEMPERATURE_SLICES):
             self.t_count[k] = 0.0
             self.t_mom[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
-        self.t_sum[None] = 0.0
+            self.t_sq[k] = 0.0
         self.series[row, ROW_TRAP_BOTTOM] = 0.0
         self.series[row, ROW_TRAP_TOP] = 0.0
         if slices:
             for k in range(self.ns):
                 self.w[k] = 0.0
                 self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
-                self.kin[k] = zero
+                self.wvv[k] = zero
                 self.con[k] = zero
 
     @ti.func
-    def _first_pass(self, i, slices):
-        """Sphere i into its temperature slice's count and momentum, and (``slices``) its
-        volume and momentum into the profile slabs it overlaps."""
+    def _sphere_sums(self, i, row, step, slices):
+        """Sphere i into its temperature slice's count, momentum and sum of v.v, its trapping,
+        and (``slices``) its volume w, w v and w v v^T into the profile slabs it overlaps.
+        The fluctuations' sums follow from these as sum (v - m)^2 = sum v^2 - n m^2 (module
+        doc: the rounding this costs)."""
         x, v = self.sphere(i)
         k = self.t_slice(x[1])
         self.t_count[k] += 1.0
         self.t_mom[k] += v
+        self.t_sq[k] += v.dot(v)
+        self.track_trapping(i, self.trap_status(x[1]), step, row)
         if slices:
             k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
             below = self.cap_below(x[1], k0)
+            vv = v.outer_product(v)
             for kk in range(k0, k1 + 1):
                 up = self.cap_below(x[1], kk + 1)
                 w = up - below  # the sphere's volume in slab kk
                 below = up
                 self.w[kk] += w
                 self.wv[kk] += w * v
-
-    @ti.func
-    def _means(self, slices):
-        """The temperature slices' and (``slices``) the profile slabs' mean velocities."""
-        for k in range(TEMPERATURE_SLICES):
-            self.t_mean[k] = self.t_mom[k] / ti.max(self.t_count[k], 1.0)
-        if slices:
-            for k in range(self.ns):
-                if self.w[k] > 0.0:
-                    self.u_mean[k] = self.wv[k] / self.w[k]
-
-    @ti.func
-    def _second_pass(self, i, row, step, slices):
-        """Sphere i's velocity fluctuation about its temperature slice's mean, its trapping,
-        and (``slices``) its fluctuations about the slabs' means into the kinetic stress."""
-        x, v = self.sphere(i)
-        fluct = v - self.t_mean[self.t_slice(x[1])]
-        self.t_sum[None] += fluct.dot(fluct)
-        self.track_trapping(i, self.trap_status(x[1]), step, row)
-        if slices:
-            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
-            below = self.cap_below(x[1], k0)
-            for kk in range(k0, k1 + 1):
-                up = self.cap_below(x[1], kk + 1)
-                w = up - below
-                below = up
-                if w > 0.0:
-                    fs = v - self.u_mean[kk]
-                    self.kin[kk] += w * fs.outer_product(fs)
+                self.wvv[kk] += w * vv
 
     @ti.func
     def _contacts_of(self, i):
@@ -243,7 +211,11 @@ class DeviceSampler:
     @ti.func
     def _finish(self, row, slices):
         """The row's temperature, wall forces and step counter; the profile row if ``slices``."""
-        self.series[row, ROW_T] = self.t_sum[None] / (3.0 * ti.max(self.n_flow, 1))
+        fluct = 0.0  # sum over the slices of sum (v - m)^2 = sum v^2 - |sum v|^2 / n
+        for k in range(TEMPERATURE_SLICES):
+            if self.t_count[k] > 0.0:
+                fluct += self.t_sq[k] - self.t_mom[k].dot(self.t_mom[k]) / self.t_count[k]
+        self.series[row, ROW_T] = fluct / (3.0 * ti.max(self.n_flow, 1))
         for w in ti.static(range(2)):
             for c in ti.static(range(3)):
                 self.series[row, ROW_WALL + 3 * w + c] = self.eng.wall_force[w][c]
@@ -304,12 +276,15 @@ class DeviceSampler:
         """Slice k's fields into profile row ``row`` (PROFILE_FIELDS order; T is 0 where the slice
         holds no sphere volume: the observer makes it NaN)."""
         w = self.w[k]
-        kin = self.kin[k] * (self.density / self.slab)
+        fluct = ti.Matrix.zero(ti.f64, 3, 3)  # sum w (v - u)(v - u)^T = sum w v v^T - W u u^T
+        if w > 0.0:
+            fluct = self.wvv[k] - self.wv[k].outer_product(self.wv[k]) / w
+        kin = fluct * (self.density / self.slab)
         con = self.con[k] / self.slab
         u, t = 0.0, 0.0
         if w > 0.0:
             u = self.wv[k][0] / w
-            t = self.kin[k].trace() / (3.0 * w)
+            t = fluct.trace() / (3.0 * w)
         vals = ti.Vector([w / self.slab, u, t, kin[1, 1] + con[1, 1], -(kin[0, 1] + con[0, 1]),
                           kin[1, 1], con[1, 1], -kin[0, 1], -con[0, 1]], dt=ti.f64)
         for f in ti.static(range(len(PROFILE_FIELDS))):

@@ -10,7 +10,8 @@ times, in turn:
   on two threads, and one thread with the spheres in a random order in memory and never sorted
   (what a long sheared run reaches without the spatial sort); each starts from the bench's
   lattice (re-sorted in memory at step 0 from N = 20,000 up) and runs ``steps(N)`` untimed
-  steps, then ``steps(N)`` timed ones (``taichi-shear bench --n N --repeats 1`` underneath);
+  steps, then ``steps(N)`` timed ones (``taichi-shear bench --n N --repeats 1 --bare``
+  underneath: the engine alone, as LAMMPS's lean deck writes nothing either);
 * LAMMPS from the state of this process's own copy of the cell after the same untimed steps
   (taichi_shear.lammps_peer: the data file ``taichi-shear export`` writes and the lean deck), on
   1 and 2 MPI ranks, 100 untimed steps and then ``steps(N)`` timed ones.
@@ -66,7 +67,7 @@ def time_taichi(n: int, mode: str, threads: int, extra: tuple, steps: int,
     cmd = [sys.executable, "-m", "taichi_shear.bench", "--no-lammps", "--no-jit", "--no-launch",
            "--no-render", "--no-measure", "--n", str(n), "--mode", mode, "--threads",
            str(threads), "--skin", str(skin), "--steps", str(steps), "--equil", str(steps),
-           "--repeats", "1", "--no-stepping", *extra]
+           "--repeats", "1", "--no-stepping", "--bare", *extra]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     rate, mem = REPEAT_LINE.search(r.stdout), MEMORY_LINE.search(r.stdout)
     if not rate:

@@ -114,7 +114,9 @@ class Simulation:
         self.dt = self.contact["dt"]
         self.mode = params.resolved_mode()
         self.observers: list[tuple[int, Callable]] = []
-        self.timings = {"jit_s": 0.0, "run_s": 0.0, "steps": 0}
+        # jit_s: set-up's compile; run_s: inside the stepping launches; observers_s: in the
+        # observers (measurements, writers) between launches; steps: steps run
+        self.timings = {"jit_s": 0.0, "run_s": 0.0, "observers_s": 0.0, "steps": 0}
         self.overflows = 0
         self.stop_requested: str | None = None  # set by a signal handler; checked between launches
         self.row_capacity = 48
@@ -295,9 +297,13 @@ class Simulation:
             self._raise_on_guard()
             if self.team > 1 and self.params.run.team_watch:
                 self._watch_team(launch_s)
-            for every, fn in self.observers:
-                if self.step % every == 0:
-                    fn(self)
+            if self.observers:
+                t1 = time.perf_counter()
+                step = self.step
+                for every, fn in self.observers:
+                    if step % every == 0:
+                        fn(self)
+                self.timings["observers_s"] += time.perf_counter() - t1
             if progress:
                 progress.update()
             if self.stop_requested:
