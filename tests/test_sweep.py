@@ -271,3 +271,30 @@ def test_a_killed_sweep_takes_its_runs_with_it_and_the_rerun_reports_it(tmp_path
     r = sweep(path, "--only", "e0.7", "--jobs", "1")
     assert r.returncode == 0, r.stdout + r.stderr
     assert "previous sweep" in r.stdout and "was killed" in r.stdout
+
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+COMMITTED = ["examples/paper/sweep.toml", "examples/simple_shear/sweep.toml",
+             "examples/dashpot/sweep.toml", "examples/dashpot/sweep_free_flight.toml",
+             "examples/long_time/sweep.toml", "examples/wall_contact/sweep.toml",
+             "examples/random_start/sweep.toml"]
+
+
+@pytest.mark.parametrize("path", COMMITTED)
+def test_a_sweep_file_states_the_parameters_its_committed_results_were_made_with(path,
+                                                                                   monkeypatch):
+    """Every case of a sweep file whose run is committed (its summary.json in the repository)
+    reads "done": the file pins the settings of then where a default changed since, so the sweep
+    never calls those results stale, nor reruns them, and a reader of the file sees what ran."""
+    monkeypatch.chdir(REPO)
+    from taichi_shear.sweep import case_status
+
+    _, cases, _ = load_sweep(path)
+    checked = 0
+    for name, p in cases:
+        if not os.path.exists(os.path.join(p.run.out, "summary.json")):
+            continue  # a case not run, or not finished, when the results were committed
+        state, why = case_status(p)
+        assert state == "done", f"{path} case {name}: {state} ({why})"
+        checked += 1
+    assert checked > 0, f"{path}: no committed case found under its results folder"
