@@ -117,6 +117,7 @@ class Simulation:
         # jit_s: set-up's compile; run_s: inside the stepping launches; observers_s: in the
         # observers (measurements, writers) between launches; steps: steps run
         self.timings = {"jit_s": 0.0, "run_s": 0.0, "observers_s": 0.0, "steps": 0}
+        self._observed_step: int | None = None  # the step count during an observer dispatch
         self.overflows = 0
         self.stop_requested: str | None = None  # set by a signal handler; checked between launches
         self.row_capacity = 48
@@ -223,6 +224,10 @@ class Simulation:
 
     @property
     def step(self) -> int:
+        """Steps completed (while the observers run, the count the run loop already holds: a
+        read of the engine's counter costs a field read, ~7 us here, and observers only read)."""
+        if self._observed_step is not None:
+            return self._observed_step
         return self.engine.step_count()
 
     @property
@@ -263,8 +268,8 @@ class Simulation:
             raise ValueError(f"observer interval every = {every} must be >= 1")
         self.observers.append((int(every), fn))
 
-    def _steps_to_trigger(self) -> int:
-        step = self.step
+    def _steps_to_trigger(self, step: int) -> int:
+        """Steps from ``step`` to the next observer's trigger."""
         return min((every - step % every for every, _ in self.observers), default=10**18)
 
     # ------------------------------------------------------------------ running
@@ -278,31 +283,41 @@ class Simulation:
         steps = self.params.run.steps if steps is None else int(steps)
         target = self.step + steps
         progress = Progress(self, target) if self.params.run.progress else None
-        while self.step < target:
-            self._sort_if_due()
+        step = self.step  # the engine's counter is read once a launch (a field read each)
+        while step < target:
+            self._sort_if_due(step)
             self.engine.keep_good()
-            chunk = min(self.params.run.steps_per_launch, target - self.step,
-                        self._steps_to_trigger(), self._steps_to_sort())
+            chunk = min(self.params.run.steps_per_launch, target - step,
+                        self._steps_to_trigger(step), self._steps_to_sort(step))
             t0 = time.perf_counter()
             done = self.engine.advance(chunk)
             launch_s = time.perf_counter() - t0
             self.timings["run_s"] += launch_s
             self.timings["steps"] += done
-            if self.engine.status_code() == E.OVERFLOW:
+            code = self.engine.status_code()
+            if code == E.OVERFLOW:
                 self.engine.clear_status()
-                self._grow()
-            elif self.engine.status_code() == E.ERR_TEAM:
+                self._grow()  # it completes the interrupted step
+                step, code = self.step, self.engine.status_code()
+            elif code == E.ERR_TEAM:
                 self._one_thread()
+                step = self.step
                 continue
-            self._raise_on_guard()
+            else:
+                step += done
+            if code != E.OK:
+                self._raise_on_guard()
             if self.team > 1 and self.params.run.team_watch:
                 self._watch_team(launch_s)
             if self.observers:
                 t1 = time.perf_counter()
-                step = self.step
-                for every, fn in self.observers:
-                    if step % every == 0:
-                        fn(self)
+                self._observed_step = step
+                try:
+                    for every, fn in self.observers:
+                        if step % every == 0:
+                            fn(self)
+                finally:
+                    self._observed_step = None
                 self.timings["observers_s"] += time.perf_counter() - t1
             if progress:
                 progress.update()
@@ -314,16 +329,15 @@ class Simulation:
             progress.close()
         return self.timing_summary()
 
-    def _steps_to_sort(self) -> int:
-        """Steps to the next multiple of the sort interval (launches end there)."""
+    def _steps_to_sort(self, step: int) -> int:
+        """Steps from ``step`` to the next multiple of the sort interval (launches end there)."""
         every = self.sort_every
-        return every - self.step % every if every else 10**18
+        return every - step % every if every else 10**18
 
-    def _sort_if_due(self) -> None:
+    def _sort_if_due(self, step: int) -> None:
         """Sort the spheres in memory (ordering.SphereOrder) at each multiple of the sort
-        interval, once, before the launch that starts there: a resumed run sorts at the same
-        steps as an uninterrupted one."""
-        step = self.step
+        interval, once, before the launch that starts there (``step``: the step count now): a
+        resumed run sorts at the same steps as an uninterrupted one."""
         if self.sort_every and step % self.sort_every == 0 and self._sorted_at != step:
             self.engine.sort_spheres()
             self._sorted_at = step
