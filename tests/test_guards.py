@@ -115,7 +115,11 @@ def test_overflow_during_run_is_handled(tmp_path):
     sim.engine.load(sim.scene.x, sim.scene.v)
     sim.engine.prime()
     sim.params.run.steps_per_launch = ref.params.run.steps_per_launch = 100
+    seen = []  # what an observer reads as the step (the run loop's count) and the engine's own
+    sim.attach(100, lambda s: seen.append((s.step, s.engine.step_count())))
     sim.run(3000)
     ref.run(3000)
     assert sim.overflows >= 1
     assert np.array_equal(sim.engine.positions(), ref.engine.positions())
+    # across the regrown engines the observer saw every trigger, at the engine's true count
+    assert seen == [(k, k) for k in range(100, 3001, 100)]
