@@ -14,6 +14,12 @@ measurements on costs little more than one without.  A sample is one launch, and
 mode one task: on the CPU each top-level loop of a kernel pays a thread-pool hand-off (tens
 of microseconds), more than the loops' own arithmetic on the paper's cell.
 
+One pass: a slice's velocity fluctuations are summed as sum (v - m)^2 = sum v.v - |sum v|^2 / n
+(and the slabs' kinetic stress as sum w v v^T - (sum w v)(sum w v)^T / W), not about the mean in
+a second pass.  The rounding this costs is relative ~1e-16 x |m|^2 / T x sqrt(n): at most
+~6e-13 of T in the paper's cell (|m| <= V/2, T ~ 6e-4 V^2, n ~ 160 a slice), ~3e-9 in a flow
+cooled to T ~ 1e-7 V^2: far below any statistical error.
+
 Units: d = 1, rho_p = 1, V = 1.  Sums are in float64 whatever the engine's precision.  The
 formulas are those of :mod:`taichi_shear.measure` (the NumPy reference that reads saved
 states); tests/test_device_measure.py checks the two agree to rounding on the same states.
