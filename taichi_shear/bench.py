@@ -103,7 +103,17 @@ def simple_shear_comparison(cell, args) -> list[tuple[str, float, float, float, 
     """Steps/s of the cell and of Lees-Edwards boxes of the same N, interleaved repeat by
     repeat: (label, shear rate, median steps/s, steps per list build, mean T) for the cell,
     the box at the cell's temperature (the same collision rate per step) and the box at the
-    map's velocity scale (T = 1 V^2)."""
+    map's velocity scale (T = 1 V^2).  All three bare: the cell's observers are set aside
+    meanwhile (the boxes carry none)."""
+    kept, cell.observers = cell.observers, []
+    try:
+        return _simple_shear_rates(cell, args)
+    finally:
+        cell.observers = kept
+
+
+def _simple_shear_rates(cell, args) -> list[tuple[str, float, float, float, float]]:
+    """simple_shear_comparison's runs, the cell without observers."""
     from .simulation import Simulation
 
     boxes = {"box, T of the cell": Simulation(simple_shear_params(cell, args,
@@ -186,7 +196,7 @@ def default_measurements(sim, device: bool = True):
 def measurement_cost(sim, steps: int, repeats: int) -> dict:
     """Median steps/s without measurements, with the default Measurements on the device (the
     default) and with them through NumPy snapshots, runs interleaved after one untimed run of
-    each (the samplers' compile out of the figures): {"without", "device", "numpy",
+    each and a copy-out of the device's rows (their compiles out of the figures): {"without", "device", "numpy",
     "observers_share", "sample_s"}.  ``sample_s`` is the device sampler's own time per profile interval (s): its
     series rows and one slice row, called directly on the current state, the copy-out to the
     host amortised over a buffer; beside the interleaved runs it gives the overhead without
@@ -204,8 +214,12 @@ def measurement_cost(sim, steps: int, repeats: int) -> dict:
         m = default_measurements(sim, device)
         sampler = m if device else sampler
         sets[label] = list(sim.observers)
+    for obs in sets.values():  # compiles (the sampler's kernel, its copy-out) out of the runs
+        sim.observers = obs
+        sim.run(d.profile_every)
+    sampler.sync()
     sim.observers = user
-    out = _interleaved_rates(sim, sets, steps, repeats, warm=d.profile_every)
+    out = _interleaved_rates(sim, sets, steps, repeats)
     sampler.sync()  # its rows copied out before the timing below refills its buffer
     out["sample_s"] = sampler_time(sampler.dev, sim.step, d.profile_every // d.series_every)
     sim.observers = user
