@@ -196,32 +196,30 @@ def default_measurements(sim, device: bool = True):
 def measurement_cost(sim, steps: int, repeats: int) -> dict:
     """Median steps/s without measurements, with the default Measurements on the device (the
     default) and with them through NumPy snapshots, runs interleaved after one untimed run of
-    each and a copy-out of the device's rows (their compiles out of the figures): {"without", "device", "numpy",
-    "observers_share", "sample_s"}.  ``sample_s`` is the device sampler's own time per profile interval (s): its
-    series rows and one slice row, called directly on the current state, the copy-out to the
-    host amortised over a buffer; beside the interleaved runs it gives the overhead without
-    the machine's drift."""
+    each and a copy-out of the device's rows (their compiles out of the figures).  Returns
+    {"without", "device", "numpy", "observers_share", "sample_s"}; ``sample_s`` is the device
+    sampler's own time per profile interval (s): its series rows and one slice row, called
+    directly on the current state, the copy-out to the host amortised over a buffer; beside
+    the interleaved runs it gives the overhead without the machine's drift."""
     from .observers import Measurements
     from .params import RunParams
 
     d = RunParams()
     user = list(sim.observers)
     bare = [o for o in user if not isinstance(o[1], Measurements)]
-    sets = {"without": bare}
-    sampler = None
+    sets, meas = {"without": bare}, {}
     for label, device in (("device", True), ("numpy", False)):
         sim.observers = list(bare)
-        m = default_measurements(sim, device)
-        sampler = m if device else sampler
+        meas[label] = default_measurements(sim, device)
         sets[label] = list(sim.observers)
     for obs in sets.values():  # compiles (the sampler's kernel, its copy-out) out of the runs
         sim.observers = obs
         sim.run(d.profile_every)
-    sampler.sync()
-    sim.observers = user
+    meas["device"].sync()
     out = _interleaved_rates(sim, sets, steps, repeats)
-    sampler.sync()  # its rows copied out before the timing below refills its buffer
-    out["sample_s"] = sampler_time(sampler.dev, sim.step, d.profile_every // d.series_every)
+    meas["device"].sync()  # its rows copied out before the timing below refills its buffer
+    out["sample_s"] = sampler_time(meas["device"].dev, sim.step,
+                                   d.profile_every // d.series_every)
     sim.observers = user
     return out
 
@@ -240,16 +238,13 @@ def sampler_time(dev, step: int, rows_per_profile: int, buffers: int = 20) -> fl
     return statistics.median(times)
 
 
-def _interleaved_rates(sim, sets: dict, steps: int, repeats: int, warm: int = 0) -> dict:
+def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
     """Median steps/s with each set of observers in ``sets`` (label: observer list), runs
-    alternated so all see the same machine state, after ``warm`` untimed steps with each set,
-    and under "observers_share" each set's share of the timed wall time spent in its observers
-    (Simulation.timings["observers_s"]); leaves the first set attached."""
+    alternated so all see the same machine state, and under "observers_share" each set's share
+    of the timed wall time spent in its observers (Simulation.timings["observers_s"]); leaves
+    the first set attached."""
     rates = {label: [] for label in sets}
     share = {label: [0.0, 0.0] for label in sets}  # seconds in the observers, seconds in all
-    for obs in sets.values():
-        sim.observers = obs
-        sim.run(warm)
     for _ in range(repeats):
         for label, obs in sets.items():
             sim.observers = obs
@@ -552,18 +547,24 @@ def main(argv: list[str] | None = None) -> int:
         print("|---|---|---|---|---|")
         for label, rate, med_s, per_build, temp in rows:
             print(f"| {label} | {rate:.4g} | {med_s:,.0f} | {per_build:,.0f} | {temp:.3g} |")
-        print(f"ratio simple-shear box (T of the cell) / cell = {rows[1][2] / rows[0][2]:.2f} "
-              f"(target >= 0.85)")
+        ratio = rows[1][2] / rows[0][2]
+        if sim.engine.lazy:  # a sliding box is stepped step by step: not the like-for-like ratio
+            print(f"ratio simple-shear box (T of the cell) / cell in free flight = {ratio:.2f} "
+                  f"(a sliding box has no free flight; --no-free-flight gives the ratio of like "
+                  f"engines, target >= 0.85)")
+        else:
+            print(f"ratio simple-shear box (T of the cell) / cell = {ratio:.2f} (target >= 0.85)")
     if not args.no_jit:
         jit = measure_jit(args)
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
               f"{jit['warm']:.2f} s")
     if not args.no_measure:
-        mc = measurement_cost(sim, max(args.steps, MEASURE_STEPS), args.repeats)
+        msteps = max(args.steps, MEASURE_STEPS)
+        mc = measurement_cost(sim, msteps, args.repeats)
         d = RunParams()
         print(f"measurements at the default intervals (series every {d.series_every}, profiles "
               f"every {d.profile_every} steps, history rows of {d.history_window}), "
-              f"{args.threads} thread(s), runs of {max(args.steps, MEASURE_STEPS):,} steps: without "
+              f"{args.threads} thread(s), runs of {msteps:,} steps: without "
               f"{mc['without']:,.0f} steps/s; on the device "
               f"{mc['device']:,.0f} (overhead {100 * (mc['without'] / mc['device'] - 1):.1f} %); "
               f"through NumPy snapshots {mc['numpy']:,.0f} (overhead "

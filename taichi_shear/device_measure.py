@@ -283,14 +283,13 @@ class DeviceSampler:
         holds no sphere volume: the observer makes it NaN)."""
         w = self.w[k]
         fluct = ti.Matrix.zero(ti.f64, 3, 3)  # sum w (v - u)(v - u)^T = sum w v v^T - W u u^T
-        if w > 0.0:
-            fluct = self.wvv[k] - self.wv[k].outer_product(self.wv[k]) / w
-        kin = fluct * (self.density / self.slab)
-        con = self.con[k] / self.slab
         u, t = 0.0, 0.0
         if w > 0.0:
+            fluct = self.wvv[k] - self.wv[k].outer_product(self.wv[k]) / w
             u = self.wv[k][0] / w
             t = fluct.trace() / (3.0 * w)
+        kin = fluct * (self.density / self.slab)
+        con = self.con[k] / self.slab
         vals = ti.Vector([w / self.slab, u, t, kin[1, 1] + con[1, 1], -(kin[0, 1] + con[0, 1]),
                           kin[1, 1], con[1, 1], -kin[0, 1], -con[0, 1]], dt=ti.f64)
         for f in ti.static(range(len(PROFILE_FIELDS))):

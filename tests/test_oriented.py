@@ -52,7 +52,7 @@ def test_reads_equal_taichis_own():
     w = Whole(8)
     taichi_get = Whole._taichi_getattribute
     for name in ("n", "a", "table", "part", "SCALE", "size"):
-        assert getattr(w, name) is taichi_get(w, name) or getattr(w, name) == taichi_get(w, name)
+        assert getattr(w, name) is taichi_get(w, name), name
     assert w.total.__func__ is taichi_get(w, "total").__func__
     # kernels: bound by Taichi's function (its own wrapper type), and they run
     assert type(w.fill) is type(taichi_get(w, "fill"))
