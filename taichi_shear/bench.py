@@ -218,22 +218,21 @@ def measurement_cost(sim, steps: int, repeats: int) -> dict:
     meas["device"].sync()
     out = _interleaved_rates(sim, sets, steps, repeats)
     meas["device"].sync()  # its rows copied out before the timing below refills its buffer
-    out["sample_s"] = sampler_time(meas["device"].dev, sim.step,
-                                   d.profile_every // d.series_every)
+    out["sample_s"] = sampler_time(meas["device"].dev, d.profile_every // d.series_every)
     sim.observers = user
     return out
 
 
-def sampler_time(dev, step: int, rows_per_profile: int, buffers: int = 20) -> float:
+def sampler_time(dev, rows_per_profile: int, buffers: int = 20) -> float:
     """Seconds the DeviceSampler ``dev`` spends per profile interval: ``rows_per_profile``
     series rows, one of them with the slice fields, then its share of the copy-out of a full
-    buffer; the median over ``buffers`` buffers filled at ``step``."""
+    buffer; the median over ``buffers`` buffers filled at the current step."""
     times = []
     for _ in range(buffers):
         t0 = time.perf_counter()
         for row in range(dev.capacity):
-            dev.sample(row, step, row % rows_per_profile == 0)
-        dev.take(dev.capacity)
+            dev.sample(row % rows_per_profile == 0)
+        dev.take()
         times.append((time.perf_counter() - t0) * rows_per_profile / dev.capacity)
     return statistics.median(times)
 

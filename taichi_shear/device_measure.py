@@ -41,6 +41,9 @@ SERIES_WIDTH = 10
 """A series row: T, the walls' summed forces (bottom x, y, z, top x, y, z), the engine's step
 counter, the trapped counts at the bottom and the top wall."""
 
+NFIELDS = len(PROFILE_FIELDS)
+"""Fields of a profile row (a slice's PROFILE_FIELDS)."""
+
 DEFAULT_CAPACITY = 64
 """Rows a buffer holds before the observer copies them out (a few hundred kB at 20 slices)."""
 
@@ -63,7 +66,7 @@ class DeviceSampler:
     capacity: rows per buffer.  Built through :func:`taichi_shear.reuse.make` (it goes with its
     engine: a kept sampler is taken again only for the same engine object)."""
 
-    PER_RUN = ("_order",)
+    PER_RUN = ("_order", "rows")
 
     def __init__(self, engine, h: float, lx: float, lz: float, nslices: int, trap_depth: float,
                  kn: float, gamma_pp: float, gamma_wall: float,
@@ -101,6 +104,9 @@ class DeviceSampler:
         self.res_steps = reuse.field(ti.i64, ())
         self.trap_since.fill(-1)
         self._order = engine.order  # the engine's slot order the trapping fields are in
+        self.next_row = reuse.field(ti.i32, ())  # the row the next sample fills
+        self.next_row[None] = 0
+        self.rows = 0  # rows filled since the last take (the host's count of next_row)
 
     # ------------------------------------------------------------------ helpers
     @ti.func
@@ -139,18 +145,23 @@ class DeviceSampler:
 
     # ------------------------------------------------------------------ one sample
     @ti.kernel
-    def _row(self, row: ti.i32, step: ti.i64, slices: ti.i32):
-        """Series row ``row`` at ``step``, and its profile row if ``slices``: one pass over the
-        spheres and (``slices``) one over their contacts.  In serial mode the whole sample is
-        one task (each top-level loop of a kernel pays a thread-pool hand-off on the CPU, more
-        than these loops' arithmetic on the paper's cell); in parallel mode a loop per pass."""
+    def _row(self, slices: ti.template()):
+        """The next series row at the engine's step, and its profile row if ``slices``: one
+        pass over the spheres and (``slices``) one over their contacts.  No runtime arguments
+        (each costs the launch ~4 us on the host): the row is the device's counter, the step
+        the engine's, ``slices`` a compile-time switch (two small kernels).  In serial mode the
+        whole sample is one task (each top-level loop of a kernel pays a thread-pool hand-off
+        on the CPU, more than these loops' arithmetic on the paper's cell); in parallel mode a
+        loop per pass."""
+        row = self.next_row[None]
+        step = self.eng.steps[None]
         if ti.static(self.serial):
             ti.loop_config(serialize=True)  # a serial task runs on the launching thread
             for _ in range(1):
                 self._clear(row, slices)
                 for i in range(self.n_flow):
                     self._sphere_sums(i, row, step, slices)
-                if slices:
+                if ti.static(slices):
                     for i in range(self.n_flow):
                         self._contacts_of(i)
                 self._finish(row, slices)
@@ -159,14 +170,15 @@ class DeviceSampler:
                 self._clear(row, slices)
             for i in range(self.n_flow):
                 self._sphere_sums(i, row, step, slices)
-            for i in range(self.n_flow):
-                if slices:
+            if ti.static(slices):
+                for i in range(self.n_flow):
                     self._contacts_of(i)
             for _ in range(1):
                 self._finish(row, slices)
+        self.next_row[None] = row + 1
 
     @ti.func
-    def _clear(self, row, slices):
+    def _clear(self, row, slices: ti.template()):
         """Zero the scratch sums (the slabs' if ``slices``) and the row's trapped counts."""
         zero = ti.Matrix.zero(ti.f64, 3, 3)
         for k in range(TEMPERATURE_SLICES):
@@ -175,7 +187,7 @@ class DeviceSampler:
             self.t_sq[k] = 0.0
         self.series[row, ROW_TRAP_BOTTOM] = 0.0
         self.series[row, ROW_TRAP_TOP] = 0.0
-        if slices:
+        if ti.static(slices):
             for k in range(self.ns):
                 self.w[k] = 0.0
                 self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
@@ -183,7 +195,7 @@ class DeviceSampler:
                 self.con[k] = zero
 
     @ti.func
-    def _sphere_sums(self, i, row, step, slices):
+    def _sphere_sums(self, i, row, step, slices: ti.template()):
         """Sphere i into its temperature slice's count, momentum and sum of v.v, its trapping,
         and (``slices``) its volume w, w v and w v v^T into the profile slabs it overlaps.
         The fluctuations' sums follow from these as sum (v - m)^2 = sum v^2 - n m^2 (module
@@ -194,7 +206,7 @@ class DeviceSampler:
         self.t_mom[k] += v
         self.t_sq[k] += v.dot(v)
         self.track_trapping(i, self.trap_status(x[1]), step, row)
-        if slices:
+        if ti.static(slices):
             k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
             below = self.cap_below(x[1], k0)
             vv = v.outer_product(v)
@@ -215,7 +227,7 @@ class DeviceSampler:
                 self.add_contact(i, j)
 
     @ti.func
-    def _finish(self, row, slices):
+    def _finish(self, row, slices: ti.template()):
         """The row's temperature, wall forces and step counter; the profile row if ``slices``."""
         fluct = 0.0  # sum over the slices of sum (v - m)^2 = sum v^2 - |sum v|^2 / n
         for k in range(TEMPERATURE_SLICES):
@@ -226,7 +238,7 @@ class DeviceSampler:
             for c in ti.static(range(3)):
                 self.series[row, ROW_WALL + 3 * w + c] = self.eng.wall_force[w][c]
         self.series[row, ROW_STEPS] = ti.cast(self.eng.steps[None], ti.f64)
-        if slices:
+        if ti.static(slices):
             for k in range(self.ns):
                 self.write_profile(row, k)
 
@@ -296,18 +308,40 @@ class DeviceSampler:
             self.profile[row, f, k] = vals[f]
 
     # ------------------------------------------------------------------ host side
-    def sample(self, row: int, step: int, slices: bool) -> None:
-        """Fill buffer row ``row`` at this step boundary (the profile row too if ``slices``)."""
+    def sample(self, slices: bool) -> None:
+        """Fill the next buffer row at this step boundary (the profile row too if ``slices``);
+        :attr:`rows` rows are then waiting (at most :attr:`capacity`: :meth:`take` them)."""
+        if self.rows >= min(self.capacity, self.series.shape[0]):  # the kernel writes row rows
+            raise RuntimeError(f"the sampler's buffer is full ({self.rows} rows): take() "
+                               f"them first")
         if self.eng.order is not self._order:  # the engine sorted its spheres since the last row
             self.load_trapping(**self.trapping())
-        self._row(row, step, int(slices))
+        self._row(bool(slices))
+        self.rows += 1
 
-    def take(self, rows: int) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the first ``rows`` series rows (rows, SERIES_WIDTH) and profile rows
-        (rows, fields, nslices); the buffer may then be refilled from row 0."""
-        if rows == 0:
-            return np.zeros((0, SERIES_WIDTH)), np.zeros((0, len(PROFILE_FIELDS), self.ns))
-        return self.series.to_numpy()[:rows], self.profile.to_numpy()[:rows]
+    def take(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the waiting series rows (rows, SERIES_WIDTH) and profile rows (rows,
+        fields, nslices); the buffer is then refilled from row 0.  One launch copies just those
+        rows (a field's to_numpy copies it whole, ~0.2-0.4 ms a buffer here)."""
+        rows, self.rows = self.rows, 0
+        series = np.empty((rows, SERIES_WIDTH))
+        profile = np.empty((rows, len(PROFILE_FIELDS), self.ns))
+        if rows:
+            self._copy_out(series, profile, rows)
+        return series, profile
+
+    @ti.kernel
+    def _copy_out(self, series: ti.types.ndarray(), profile: ti.types.ndarray(), rows: ti.i32):
+        """The first ``rows`` rows of both buffers into host arrays; the row counter to 0."""
+        if ti.static(self.serial):
+            ti.loop_config(serialize=True)
+        for r in range(rows):
+            for c in range(SERIES_WIDTH):
+                series[r, c] = self.series[r, c]
+            for f in range(NFIELDS):
+                for k in range(self.ns):
+                    profile[r, f, k] = self.profile[r, f, k]
+        self.next_row[None] = 0
 
     def trapping(self) -> dict:
         """The trapping state: trap_since, trap_wall (per flowing sphere), the finished

@@ -155,7 +155,7 @@ class Measurements:
             self._rebind(sim.engine)
         step = sim.step
         slices = self.slices_due(step)
-        self.dev.sample(len(self.pending), step, slices)
+        self.dev.sample(slices)
         self.pending.append((step, step * sim.dt, self.profile_due(step),
                              slices and self.history_every > 0, sim.engine.wall_steps0))
         if len(self.pending) == self.dev.capacity:
@@ -170,24 +170,24 @@ class Measurements:
                                old["residence_steps"])
 
     def sync(self) -> None:
-        """Copy the device's pending rows out and record them, in order (a no-op without)."""
+        """Copy the device's pending rows out and record them, in order (a no-op without):
+        the series rows at once (arrays), the slice rows one by one."""
         if self.dev is None or not self.pending:
             return
         from .device_measure import ROW_STEPS, ROW_T, ROW_TRAP_BOTTOM, ROW_TRAP_TOP, ROW_WALL
 
-        rows, pending = self.pending, []
-        self.pending = pending
-        series, profiles = self.dev.take(len(rows))
-        for r, (step, time, profile, history, steps0) in enumerate(rows):
-            vals = None
-            if profile or history:
-                vals = dict(zip(PROFILE_FIELDS, profiles[r]))
-                vals["T"] = np.where(vals["nu"] > 0, vals["T"], np.nan)
-            row = series[r]
-            self._record(step, time, float(row[ROW_T]),
-                         row[ROW_WALL: ROW_WALL + 6].reshape(2, 3).copy(),
-                         int(row[ROW_STEPS]) - steps0, int(row[ROW_TRAP_BOTTOM]),
-                         int(row[ROW_TRAP_TOP]), vals, profile, history)
+        rows, self.pending = self.pending, []
+        series, profiles = self.dev.take()
+        step, time, profile, history, steps0 = (list(c) for c in zip(*rows))
+        self._record_series(step, time, series[:, ROW_T],
+                            series[:, ROW_WALL: ROW_WALL + 6].reshape(-1, 2, 3),
+                            series[:, ROW_STEPS].astype(np.int64) - np.asarray(steps0),
+                            series[:, ROW_TRAP_BOTTOM].astype(np.int64),
+                            series[:, ROW_TRAP_TOP].astype(np.int64))
+        for r in np.flatnonzero(np.logical_or(profile, history)):
+            vals = dict(zip(PROFILE_FIELDS, profiles[r]))
+            vals["T"] = np.where(vals["nu"] > 0, vals["T"], np.nan)
+            self._record_slices(step[r], time[r], vals, profile[r], history[r])
 
     def sample(self, snap: Snapshot) -> None:
         """Take one sample from a snapshot (of a live run or a saved one): the time series
@@ -197,32 +197,39 @@ class Measurements:
         step = snap.step
         status = M.trapped_mask(x[:, 1], self.h, self.trap_depth)
         self._track_trapping(status, step)
-        slices = self.slices_due(step)
-        self._record(step, snap.time, M.mean_temperature(x, v, self.h), snap.wall_sums,
-                     snap.wall_steps, int(np.sum(status == 1)), int(np.sum(status == 2)),
-                     self._slice_values(snap) if slices else None, self.profile_due(step),
-                     slices and self.history_every > 0)
+        sums = None if snap.wall_sums is None else np.asarray(snap.wall_sums)[None]
+        self._record_series([step], [snap.time], [M.mean_temperature(x, v, self.h)], sums,
+                            [snap.wall_steps], [int(np.sum(status == 1))],
+                            [int(np.sum(status == 2))])
+        if self.slices_due(step):
+            self._record_slices(step, snap.time, self._slice_values(snap),
+                                self.profile_due(step), self.history_every > 0)
 
-    def _record(self, step: int, time: float, T: float, wall_sums, wall_steps,
-                trapped_bottom: int, trapped_top: int, vals: dict | None, profile: bool,
-                history: bool) -> None:
-        """Append one sample (from the device or a snapshot): its series row (the wall
-        stresses from the change of the wall sums since the last sample; NaN without sums) and,
-        where ``profile`` / ``history`` say, its slice fields ``vals`` to the profile samples
-        and the history window."""
+    def _record_series(self, step, time, T, wall_sums, wall_steps, trapped_bottom,
+                       trapped_top) -> None:
+        """Append series rows (sequences, one entry a sample, in order): the wall stresses from
+        the change of the wall sums (rows, 2, 3) since the sample before (NaN without sums:
+        ``wall_sums`` None)."""
+        n = len(step)
         if wall_sums is not None:
-            total = wall_sums - self.wall_prev
-            nsteps = wall_steps - self.wall_prev_steps
-            self.wall_prev, self.wall_prev_steps = wall_sums, wall_steps
-            f = total / max(nsteps, 1) / self.area  # mean force per area on each wall
+            sums = np.concatenate([self.wall_prev[None], np.asarray(wall_sums, dtype=float)])
+            nsteps = np.diff(np.concatenate([[self.wall_prev_steps], wall_steps]))
+            self.wall_prev, self.wall_prev_steps = sums[-1], int(wall_steps[-1])
+            # the mean force per area on each wall over each interval
+            f = np.diff(sums, axis=0) / np.maximum(nsteps, 1)[:, None, None] / self.area
         else:
-            f = np.full((2, 3), np.nan)
+            f = np.full((n, 2, 3), np.nan)
         # the flowing spheres push the bottom wall down and drag it along +x; the top oppositely
-        row = {"step": step, "time": time, "T": T,
-               "p_bottom": -f[0, 1], "p_top": f[1, 1], "s_bottom": f[0, 0], "s_top": -f[1, 0],
-               "trapped_bottom": trapped_bottom, "trapped_top": trapped_top}
+        cols = {"step": step, "time": time, "T": T, "p_bottom": -f[:, 0, 1], "p_top": f[:, 1, 1],
+                "s_bottom": f[:, 0, 0], "s_top": -f[:, 1, 0], "trapped_bottom": trapped_bottom,
+                "trapped_top": trapped_top}
         for k in SERIES:
-            self._series[k].append(row[k])
+            self._series[k].extend(np.asarray(cols[k]).tolist())
+
+    def _record_slices(self, step: int, time: float, vals: dict, profile: bool,
+                       history: bool) -> None:
+        """Append one sample's slice fields ``vals`` to the profile samples (``profile``) and
+        the history window (``history``)."""
         if profile:
             for k in PROFILE_FIELDS:
                 self._profiles[k].append(vals[k])
