@@ -83,11 +83,12 @@ class DeviceSampler:
         self.gamma = reuse.field(ti.f64, 2)
         self.gamma[0], self.gamma[1] = float(gamma_pp), float(gamma_wall)
         self.density = SPHERE_MASS / SPHERE_VOLUME
-        self.capacity = int(capacity)
+        self.capacity = int(capacity)  # rows before a copy-out (at most buffer_rows)
+        self.buffer_rows = self.capacity  # rows the buffers hold
         n, ns, nt = max(1, self.n_flow), self.ns, TEMPERATURE_SLICES
         f64 = ti.f64
-        self.series = reuse.field(f64, (self.capacity, SERIES_WIDTH))
-        self.profile = reuse.field(f64, (self.capacity, len(PROFILE_FIELDS), ns))
+        self.series = reuse.field(f64, (self.buffer_rows, SERIES_WIDTH))
+        self.profile = reuse.field(f64, (self.buffer_rows, NFIELDS, ns))
         # scratch: the temperature's slices by centre, the profile's slab sums
         self.t_count = reuse.field(f64, nt)
         self.t_mom = reuse.vector(3, f64, nt)
@@ -311,7 +312,7 @@ class DeviceSampler:
     def sample(self, slices: bool) -> None:
         """Fill the next buffer row at this step boundary (the profile row too if ``slices``);
         :attr:`rows` rows are then waiting (at most :attr:`capacity`: :meth:`take` them)."""
-        if self.rows >= min(self.capacity, self.series.shape[0]):  # the kernel writes row rows
+        if self.rows >= min(self.capacity, self.buffer_rows):  # the kernel writes row rows
             raise RuntimeError(f"the sampler's buffer is full ({self.rows} rows): take() "
                                f"them first")
         if self.eng.order is not self._order:  # the engine sorted its spheres since the last row
@@ -325,7 +326,7 @@ class DeviceSampler:
         rows (a field's to_numpy copies it whole, ~0.2-0.4 ms a buffer here)."""
         rows, self.rows = self.rows, 0
         series = np.empty((rows, SERIES_WIDTH))
-        profile = np.empty((rows, len(PROFILE_FIELDS), self.ns))
+        profile = np.empty((rows, NFIELDS, self.ns))
         if rows:
             self._copy_out(series, profile, rows)
         return series, profile
