@@ -307,7 +307,8 @@ class Measurements:
         (V) or ``nu_drift``, the profile history must also hold still over the same window
         (:meth:`profile_drifts`): each wall's slip and the core volume fraction may change by at
         most that much between the window's two halves."""
-        s = self.series_arrays()
+        series = self.series  # the rows copied out first
+        s = {k: np.asarray(series[k]) for k in ("step", "T")}  # what the test reads
         w = max(2, window_steps // self.series_every)
         first = int(np.searchsorted(s["step"], after_step, side="right"))
         accept = None
