@@ -158,6 +158,7 @@ def jit_probe(args) -> int:
 
     t0 = time.perf_counter()
     sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin))
+    sim.run(0)  # the free flight's kernel compiles at the first run (Simulation.run)
     total = time.perf_counter() - t0
     print(f"JIT {sim.timings['jit_s']:.3f} SETUP {total:.3f}")
     return 0

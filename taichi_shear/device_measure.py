@@ -67,6 +67,7 @@ class DeviceSampler:
     engine: a kept sampler is taken again only for the same engine object)."""
 
     PER_RUN = ("_order", "rows")
+    active = True  # a sampler the engine's free-flight launch fills rows of (engine.NO_SAMPLER)
 
     def __init__(self, engine, h: float, lx: float, lz: float, nslices: int, trap_depth: float,
                  kn: float, gamma_pp: float, gamma_wall: float,
@@ -150,36 +151,46 @@ class DeviceSampler:
         """The next series row at the engine's step, and its profile row if ``slices``: one
         pass over the spheres and (``slices``) one over their contacts.  No runtime arguments
         (each costs the launch ~4 us on the host): the row is the device's counter, the step
-        the engine's, ``slices`` a compile-time switch (two small kernels).  In serial mode the
+        the engine's, ``slices`` a compile-time switch (two small kernels; the row code
+        itself takes it as a runtime flag, so the free flight's launch inlines one copy).  In serial mode the
         whole sample is one task (each top-level loop of a kernel pays a thread-pool hand-off
         on the CPU, more than these loops' arithmetic on the paper's cell); in parallel mode a
-        loop per pass."""
-        row = self.next_row[None]
-        step = self.eng.steps[None]
+        loop per pass.  (The free flight's launch fills its rows itself: :meth:`fill_row`.)"""
         if ti.static(self.serial):
             ti.loop_config(serialize=True)  # a serial task runs on the launching thread
             for _ in range(1):
-                self._clear(row, slices)
-                for i in range(self.n_flow):
-                    self._sphere_sums(i, row, step, slices)
-                if ti.static(slices):
-                    for i in range(self.n_flow):
-                        self._contacts_of(i)
-                self._finish(row, slices)
+                self.fill_row(slices)
         else:
+            row = self.next_row[None]
+            step = self.eng.steps[None]
             for _ in range(1):
                 self._clear(row, slices)
             for i in range(self.n_flow):
                 self._sphere_sums(i, row, step, slices)
-            if ti.static(slices):
+            if ti.static(slices):  # a top-level loop: parallel
                 for i in range(self.n_flow):
                     self._contacts_of(i)
             for _ in range(1):
                 self._finish(row, slices)
+            self.next_row[None] = row + 1
+
+    @ti.func
+    def fill_row(self, slices):
+        """The next row, on one thread (serial mode), from inside any serial task: this
+        sampler's own launch or the end of the engine's free-flight launch."""
+        row = self.next_row[None]
+        step = self.eng.steps[None]
+        self._clear(row, slices)
+        for i in range(self.n_flow):
+            self._sphere_sums(i, row, step, slices)
+        if slices:
+            for i in range(self.n_flow):
+                self._contacts_of(i)
+        self._finish(row, slices)
         self.next_row[None] = row + 1
 
     @ti.func
-    def _clear(self, row, slices: ti.template()):
+    def _clear(self, row, slices):
         """Zero the scratch sums (the slabs' if ``slices``) and the row's trapped counts."""
         zero = ti.Matrix.zero(ti.f64, 3, 3)
         for k in range(TEMPERATURE_SLICES):
@@ -188,7 +199,7 @@ class DeviceSampler:
             self.t_sq[k] = 0.0
         self.series[row, ROW_TRAP_BOTTOM] = 0.0
         self.series[row, ROW_TRAP_TOP] = 0.0
-        if ti.static(slices):
+        if slices:
             for k in range(self.ns):
                 self.w[k] = 0.0
                 self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
@@ -196,7 +207,7 @@ class DeviceSampler:
                 self.con[k] = zero
 
     @ti.func
-    def _sphere_sums(self, i, row, step, slices: ti.template()):
+    def _sphere_sums(self, i, row, step, slices):
         """Sphere i into its temperature slice's count, momentum and sum of v.v, its trapping,
         and (``slices``) its volume w, w v and w v v^T into the profile slabs it overlaps.
         The fluctuations' sums follow from these as sum (v - m)^2 = sum v^2 - n m^2 (module
@@ -207,7 +218,7 @@ class DeviceSampler:
         self.t_mom[k] += v
         self.t_sq[k] += v.dot(v)
         self.track_trapping(i, self.trap_status(x[1]), step, row)
-        if ti.static(slices):
+        if slices:
             k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
             below = self.cap_below(x[1], k0)
             vv = v.outer_product(v)
@@ -228,7 +239,7 @@ class DeviceSampler:
                 self.add_contact(i, j)
 
     @ti.func
-    def _finish(self, row, slices: ti.template()):
+    def _finish(self, row, slices):
         """The row's temperature, wall forces and step counter; the profile row if ``slices``."""
         fluct = 0.0  # sum over the slices of sum (v - m)^2 = sum v^2 - |sum v|^2 / n
         for k in range(TEMPERATURE_SLICES):
@@ -239,7 +250,7 @@ class DeviceSampler:
             for c in ti.static(range(3)):
                 self.series[row, ROW_WALL + 3 * w + c] = self.eng.wall_force[w][c]
         self.series[row, ROW_STEPS] = ti.cast(self.eng.steps[None], ti.f64)
-        if ti.static(slices):
+        if slices:
             for k in range(self.ns):
                 self.write_profile(row, k)
 
@@ -312,12 +323,21 @@ class DeviceSampler:
     def sample(self, slices: bool) -> None:
         """Fill the next buffer row at this step boundary (the profile row too if ``slices``);
         :attr:`rows` rows are then waiting (at most :attr:`capacity`: :meth:`take` them)."""
+        self.prepare_row()
+        self._row(bool(slices))
+        self.rows += 1
+
+    def prepare_row(self) -> None:
+        """Before a row is filled (here or in the engine's launch): room for it, and the
+        trapping clocks in the engine's current slot order."""
         if self.rows >= min(self.capacity, self.buffer_rows):  # the kernel writes row rows
             raise RuntimeError(f"the sampler's buffer is full ({self.rows} rows): take() "
                                f"them first")
         if self.eng.order is not self._order:  # the engine sorted its spheres since the last row
             self.load_trapping(**self.trapping())
-        self._row(bool(slices))
+
+    def row_filled(self) -> None:
+        """Count a row the engine's launch filled (its kernel advanced the device's counter)."""
         self.rows += 1
 
     def take(self) -> tuple[np.ndarray, np.ndarray]:

@@ -88,6 +88,20 @@ from .units import DASHPOT_VELOCITIES, DIAMETER, RADIUS
 from .units import MODES as UNIT_MODES
 
 MODES = UNIT_MODES  # the stepping modes (units.MODES)
+SAMPLE_NONE, SAMPLE_SERIES, SAMPLE_PROFILE = 0, 1, 2
+"""What a lazy launch samples at its end (Engine.advance): nothing, a series row, a series row
+with its profile row."""
+
+
+@data_oriented
+class NoSampler:
+    """The sampler argument of a lazy launch that samples nothing (its kernel is compiled
+    without the sampling code)."""
+
+    active = False
+
+
+NO_SAMPLER = NoSampler()
 QUIET_PATH = True  # False: every sphere's drift takes the full update (a reference for tests)
 
 
@@ -231,11 +245,18 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
                 self.member_steps(slot // TEAM_SLOT, nsteps)
 
     @ti.kernel
-    def _advance_lazy(self, nsteps: ti.i32):
-        """nsteps whole steps of the lazy schedule (freeflight.py), one thread."""
+    def _advance_lazy(self, nsteps: ti.i32, sample: ti.i32, sampler: ti.template()):
+        """nsteps whole steps of the lazy schedule (freeflight.py), one thread; then, if the
+        launch completed them and ``sample`` asks (SAMPLE_SERIES, SAMPLE_PROFILE), a row of
+        ``sampler``'s buffers (a DeviceSampler of this engine, or NO_SAMPLER: compiled
+        without) while the spheres are still in cache, at no launch of its own."""
         ti.loop_config(serialize=True)
         for _ in range(1):
+            s0 = self.steps[None]
             self.ff_steps(nsteps)
+            if ti.static(sampler.active):
+                if sample != 0 and self.decision[None] == OK and self.steps[None] == s0 + nsteps:
+                    sampler.fill_row(sample == SAMPLE_PROFILE)  # one copy of the row code
 
     @ti.kernel
     def _restart_serial(self, close: ti.template()):
@@ -358,20 +379,31 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
             self._set_shift_now(0)
             self._rebuild_parallel()
 
-    def advance(self, nsteps: int) -> int:
+    def advance(self, nsteps: int, sample: int = 0, sampler=None) -> int:
         """Run up to nsteps steps; stops early when a guard fires (see ``status``). Returns the
-        number of steps completed."""
-        stepper = self._advance_lazy if self.lazy else self._advance_serial
+        number of steps completed.  The lazy schedule only: ``sampler`` (a DeviceSampler of
+        this engine) fills a row at the launch's end if ``sample`` (SAMPLE_SERIES or
+        SAMPLE_PROFILE) and the steps completed with no guard fired (``status`` OK); pass
+        the same sampler for every launch of a run (each sampler compiles its own variant
+        of the kernel, the first time it is passed; None: the variant without).  nsteps 0
+        compiles the kernel."""
         if nsteps <= 0:
             if self.mode == "serial":
-                stepper(0)  # compiles the kernel
+                self._step_kernel(0, 0, sampler)  # compiles the kernel
             return 0
         if self.mode == "serial":
             before = int(self.steps[None])
             self.decision[None] = self.status[None]
-            stepper(nsteps)
+            self._step_kernel(nsteps, sample, sampler)
             return int(self.steps[None]) - before
         return self._advance_parallel(nsteps)
+
+    def _step_kernel(self, nsteps: int, sample: int, sampler) -> None:
+        """The serial mode's launch: the lazy schedule's (with its sampler) or the team's."""
+        if self.lazy:
+            self._advance_lazy(nsteps, sample, NO_SAMPLER if sampler is None else sampler)
+        else:
+            self._advance_serial(nsteps)
 
     def finish_interrupted_step(self) -> None:
         """Complete a step whose list build overflowed (after the driver reallocated): rebuild,

@@ -98,6 +98,8 @@ class Measurements:
         self.residence_steps = 0
         self.wall_prev, self.wall_prev_steps = np.zeros((2, 3)), 0
         self.dev = None  # the DeviceSampler of a live run
+        self._filled_at: int | None = None  # the step whose row a launch filled
+        self.launch_rows = 0  # rows the engine's launches filled (the rest: the sampler's own)
         self.pending: list[tuple] = []  # its rows not copied out yet: (step, time, profile,
         #                                 history, the engine's wall_steps0)
         if sim is not None:
@@ -155,11 +157,42 @@ class Measurements:
             self._rebind(sim.engine)
         step = sim.step
         slices = self.slices_due(step)
-        self.dev.sample(slices)
+        if self._filled_at == step:  # the launch that ended here filled the row
+            self._filled_at = None
+        else:
+            self.dev.sample(slices)
         self.pending.append((step, step * sim.dt, self.profile_due(step),
                              slices and self.history_every > 0, sim.engine.wall_steps0))
         if len(self.pending) == self.dev.capacity:
             self.sync()
+
+    # ------------------------------------------------------------------ in the launch
+    # (Simulation.run: the free flight's launch fills the row of the step it ends at)
+    def launch_sampler(self, sim):
+        """The DeviceSampler the run's launches may fill rows of: this observer's, for the
+        current engine, where that engine steps by the free flight's lazy launch; else None."""
+        if self.dev is None or not sim.engine.lazy:
+            return None
+        if self.dev.eng is not sim.engine:
+            self._rebind(sim.engine)
+        return self.dev
+
+    def launch_sample(self, end_step: int) -> int:
+        """What the launch ending at ``end_step`` should sample (engine.SAMPLE_*): a row there
+        if this observer is due, its profile row too if the slices are."""
+        from .engine import SAMPLE_NONE, SAMPLE_PROFILE, SAMPLE_SERIES
+
+        if end_step % self.series_every:
+            return SAMPLE_NONE
+        self.dev.prepare_row()
+        return SAMPLE_PROFILE if self.slices_due(end_step) else SAMPLE_SERIES
+
+    def filled(self, step: int) -> None:
+        """The launch ending at ``step`` filled the row (it completed its steps, no guard
+        fired): the observer's call at ``step`` only records it."""
+        self.dev.row_filled()
+        self._filled_at = step
+        self.launch_rows += 1
 
     def _rebind(self, engine) -> None:
         """Copy out the old engine's rows and carry the trapping state to a new sampler."""

@@ -129,7 +129,9 @@ class Simulation:
         self.engine.load(self.scene.x, self.scene.v)
         t0 = time.perf_counter()
         self.engine.prime()
-        self.engine.advance(0)  # compiles the stepping kernel, so its JIT time is counted apart
+        self._compiled: set = set()  # (engine, sampler) ids whose stepping kernel was compiled
+        if not self.engine.lazy:  # the free flight's is compiled by the first run, with the
+            self._compile(None)   # sampler its measurements give it (one compile, not two)
         self.timings["jit_s"] = time.perf_counter() - t0
         note("ready")
         self.engine.reset_wall_sums()  # priming is not a step: start the wall sums empty
@@ -278,23 +280,49 @@ class Simulation:
         timing summary.  The same as :meth:`run` with a step count."""
         return self.run(int(steps))
 
+    def _compile(self, sampler) -> None:
+        """Compile the stepping kernel (with ``sampler``'s row code: Engine.advance) unless this
+        run did; the time counts as JIT."""
+        key = (id(self.engine), id(sampler))
+        if key not in self._compiled:
+            t0 = time.perf_counter()
+            self.engine.advance(0, 0, sampler)
+            self.timings["jit_s"] += time.perf_counter() - t0
+            self._compiled.add(key)
+
+    def _row_filler(self):
+        """The first observer that lets the free flight's launches fill its rows
+        (``launch_sampler``: Measurements), or None."""
+        for _, fn in self.observers:
+            if getattr(fn, "launch_sampler", None) is not None:
+                return fn
+        return None
+
     def run(self, steps: int | None = None) -> dict:
-        """Advance ``steps`` steps (default run.steps). Returns the timing summary."""
+        """Advance ``steps`` steps (default run.steps). Returns the timing summary.  A launch
+        that ends where a device Measurements samples fills its row itself, where the engine
+        steps by the free flight (Engine.advance: no launch of the sampler's own)."""
         steps = self.params.run.steps if steps is None else int(steps)
         target = self.step + steps
         progress = Progress(self, target) if self.params.run.progress else None
+        filler = self._row_filler()
+        self._compile(filler.launch_sampler(self) if filler is not None else None)
         step = self.step  # the engine's counter is read once a launch (a field read each)
         while step < target:
+            sampler = filler.launch_sampler(self) if filler is not None else None
             self._sort_if_due(step)
             self.engine.keep_good()
             chunk = min(self.params.run.steps_per_launch, target - step,
                         self._steps_to_trigger(step), self._steps_to_sort(step))
+            sample = filler.launch_sample(step + chunk) if sampler is not None else 0
             t0 = time.perf_counter()
-            done = self.engine.advance(chunk)
+            done = self.engine.advance(chunk, sample, sampler)
             launch_s = time.perf_counter() - t0
             self.timings["run_s"] += launch_s
             self.timings["steps"] += done
             code = self.engine.status_code()
+            if sample and code == E.OK and done == chunk:
+                filler.filled(step + done)
             if code == E.OVERFLOW:
                 self.engine.clear_status()
                 self._grow()  # it completes the interrupted step

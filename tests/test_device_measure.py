@@ -111,3 +111,37 @@ def test_device_check_agrees_on_the_cpu():
     a = agreement("cpu", steps=2000)  # by then both walls carry load
     assert a["ok"] and a["max_dx"] == 0.0 and a["max_dv"] == 0.0
     assert a["ref"]["T"] > 0 and a["ref"]["p_bottom"] > 0 and a["ref"]["p_top"] > 0
+
+
+class _OwnLaunches(Measurements):
+    """Device measurements that never let the engine's launch fill a row."""
+
+    def launch_sampler(self, sim):
+        return None
+
+
+def test_rows_filled_in_the_free_flights_launch_equal_the_samplers_own():
+    """With the free flight, a launch that ends where a sample is due fills the row itself, at
+    the end of its own kernel: the rows (the trapping clocks across the engine's sorts and the
+    buffer's refills included) equal bit for bit those the sampler's own launches fill."""
+    runs = []
+    for cls in (Measurements, _OwnLaunches):
+        sim = Simulation(make_params(CELL, {"e": 0.8}, {"sort_every": 700}).validate())
+        assert sim.engine.lazy
+        m = cls(sim, **OPTIONS)
+        m.dev.capacity = 5
+        sim.advance(6000)
+        runs.append(m)
+    fused, own = runs
+    assert fused.launch_rows == 6000 // OPTIONS["series_every"] and own.launch_rows == 0
+    a, b = fused.results(), own.results()
+    assert a["samples"] == b["samples"] > 0
+    assert a["residence_steps"] == b["residence_steps"]
+    assert a["residence_steps"]["finished"] > 0
+    for k in a["series"]:
+        np.testing.assert_array_equal(a["series"][k], b["series"][k])
+    for k in PROFILE_FIELDS:
+        np.testing.assert_array_equal(a["profile"][k], b["profile"][k])
+    ha, hb = fused.history_arrays(), own.history_arrays()
+    for k in PROFILE_FIELDS:
+        np.testing.assert_array_equal(ha[k], hb[k])
