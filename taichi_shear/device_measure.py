@@ -12,7 +12,10 @@ of a buffer on the device; nothing is copied to the host until :meth:`take` (the
 calls it when it is read: a file, a checkpoint, the steady test), so a run with the
 measurements on costs little more than one without.  A sample is one launch, and in serial
 mode one task: on the CPU each top-level loop of a kernel pays a thread-pool hand-off (tens
-of microseconds), more than the loops' own arithmetic on the paper's cell.
+of microseconds), more than the loops' own arithmetic on the paper's cell.  With the free
+flight there is no launch of the sampler's own: the engine's launch that ends at the sample's
+step runs :meth:`DeviceSampler.fill_row` at its end (Engine.advance), the spheres still in
+cache.
 
 One pass: a slice's velocity fluctuations are summed as sum (v - m)^2 = sum v.v - |sum v|^2 / n
 (and the slabs' kinetic stress as sum w v v^T - (sum w v)(sum w v)^T / W), not about the mean in

@@ -11,7 +11,8 @@ the core volume fraction of each window), which the steady criterion reads (:met
 Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoints).
 
 On a live run the samples are taken on the device (:class:`taichi_shear.device_measure.
-DeviceSampler`: one launch per sample into a buffer there) and copied out only when something
+DeviceSampler`: one launch per sample into a buffer there, or with the free flight the row
+filled at the end of the engine's own launch: :meth:`launch_sampler`) and copied out only when something
 reads them (:meth:`sync`: the results, a checkpoint, the steady test, the live status); the
 NumPy estimators of :mod:`taichi_shear.measure` measure snapshots handed to :meth:`sample` (a
 saved run's, or a live one's with ``device=False``), and the two agree to rounding.
