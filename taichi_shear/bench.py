@@ -23,9 +23,13 @@ import time
 
 from .benchcell import PAPER_N, REPEAT_LINE, cell_size, make_params  # noqa: F401  (the bench's cell)
 
-MEASURE_STEPS = 100_000
-"""Steps of each timed run of the measurements' cost at least: at ~3e5 steps/s a third of a
-second, long next to the machine's millisecond jitter (runs of 20,000 steps spread by +-10 %)."""
+MEASURE_STEPS = 20_000
+"""Steps of each timed run of the measurements' cost (20 samples at the default intervals)."""
+MEASURE_PAIRS = 40
+"""Alternated pairs of runs, without and with the measurements, whose median paired overhead
+the bench reports: this VM's speed drifts in bursts of a second or more, so many short pairs
+(each pair's two runs side by side in time) give a steadier median than a few long runs (5 of
+100,000 steps gave -9.5 % to +7.4 % in one afternoon; 60 pairs of 20,000: 2.2-2.3 %)."""
 LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (\d+) steps/s")
 
 
@@ -196,12 +200,14 @@ def default_measurements(sim, device: bool = True):
 
 def measurement_cost(sim, steps: int, repeats: int) -> dict:
     """Median steps/s without measurements, with the default Measurements on the device (the
-    default) and with them through NumPy snapshots, runs interleaved after one untimed run of
-    each and a copy-out of the device's rows (their compiles out of the figures).  Returns
-    {"without", "device", "numpy", "observers_share", "sample_s"}; ``sample_s`` is the device
-    sampler's own time per profile interval (s): its series rows and one slice row, called
-    directly on the current state, the copy-out to the host amortised over a buffer; beside
-    the interleaved runs it gives the overhead without the machine's drift."""
+    default) and with them through NumPy snapshots, ``repeats`` rounds of runs of ``steps``
+    alternated after one untimed run of each and a copy-out of the device's rows (their
+    compiles out of the figures).  Returns {"without", "device", "numpy", "overhead",
+    "observers_share", "sample_s"}: "overhead" per set, the median and quartiles of the
+    paired overheads (a round's rate without over its rate with, minus 1); ``sample_s`` the
+    device sampler's own launches' time per profile interval (s): its series rows and one
+    slice row, called directly on the current state, the copy-out to the host amortised over a
+    buffer (the free flight fills its rows in its own launch instead)."""
     from .observers import Measurements
     from .params import RunParams
 
@@ -240,13 +246,15 @@ def sampler_time(dev, rows_per_profile: int, buffers: int = 20) -> float:
 
 def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
     """Median steps/s with each set of observers in ``sets`` (label: observer list), runs
-    alternated so all see the same machine state, and under "observers_share" each set's share
+    alternated so all see the same machine state (each round in the other order), under
+    "overhead" each later set's paired overhead against the first (median, lower and upper
+    quartile of the rounds' rate ratios minus 1) and under "observers_share" each set's share
     of the timed wall time spent in its observers (Simulation.timings["observers_s"]); leaves
     the first set attached."""
     rates = {label: [] for label in sets}
     share = {label: [0.0, 0.0] for label in sets}  # seconds in the observers, seconds in all
-    for _ in range(repeats):
-        for label, obs in sets.items():
+    for k in range(repeats):
+        for label, obs in (list(sets.items()) if k % 2 == 0 else list(sets.items())[::-1]):
             sim.observers = obs
             o0, t0 = sim.timings["observers_s"], time.perf_counter()
             sim.run(steps)
@@ -256,8 +264,17 @@ def _interleaved_rates(sim, sets: dict, steps: int, repeats: int) -> dict:
             share[label][1] += wall
     sim.observers = next(iter(sets.values()))
     out = {label: statistics.median(r) for label, r in rates.items()}
+    first = next(iter(sets))
+    out["overhead"] = {label: _quartiles([a / b - 1 for a, b in zip(rates[first], r)])
+                       for label, r in rates.items() if label != first}
     out["observers_share"] = {label: o / w for label, (o, w) in share.items()}
     return out
+
+
+def _quartiles(x: list) -> tuple[float, float, float]:
+    """(median, lower quartile, upper quartile) of x."""
+    q = statistics.quantiles(x, n=4) if len(x) > 1 else [x[0]] * 3
+    return statistics.median(x), q[0], q[2]
 
 
 def busy_comparison(args) -> dict:
@@ -559,21 +576,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"JIT (compile) time: cold {jit['cold']:.2f} s, warm (offline cache) "
               f"{jit['warm']:.2f} s")
     if not args.no_measure:
-        msteps = max(args.steps, MEASURE_STEPS)
-        mc = measurement_cost(sim, msteps, args.repeats)
+        mc = measurement_cost(sim, MEASURE_STEPS, MEASURE_PAIRS)
         d = RunParams()
+        oh = {k: ", ".join(f"{100 * x:.1f}" for x in v) for k, v in mc["overhead"].items()}
         print(f"measurements at the default intervals (series every {d.series_every}, profiles "
               f"every {d.profile_every} steps, history rows of {d.history_window}), "
-              f"{args.threads} thread(s), runs of {msteps:,} steps: without "
-              f"{mc['without']:,.0f} steps/s; on the device "
-              f"{mc['device']:,.0f} (overhead {100 * (mc['without'] / mc['device'] - 1):.1f} %); "
-              f"through NumPy snapshots {mc['numpy']:,.0f} (overhead "
-              f"{100 * (mc['without'] / mc['numpy'] - 1):.1f} %) (medians, interleaved)")
+              f"{args.threads} thread(s), {MEASURE_PAIRS} alternated rounds of {MEASURE_STEPS:,} "
+              f"steps: without {mc['without']:,.0f} steps/s; on the device {mc['device']:,.0f}, "
+              f"overhead {oh['device']} %; through NumPy snapshots {mc['numpy']:,.0f}, overhead "
+              f"{oh['numpy']} % (medians; overheads: median, quartiles of the rounds' paired "
+              f"ratios)")
         per_interval = d.profile_every / mc["without"]
         sh = mc["observers_share"]
         print(f"time in the observers during those runs: on the device {100 * sh['device']:.1f} %, "
               f"through NumPy {100 * sh['numpy']:.1f} % of the wall time")
-        print(f"the device sampler alone: {1e3 * mc['sample_s']:.3f} ms per profile interval "
+        print(f"the device sampler's own launches alone (the team's and the parallel mode's "
+              f"way; the free flight fills its rows in its own launch): "
+              f"{1e3 * mc['sample_s']:.3f} ms per profile interval "
               f"of {d.profile_every} steps ({1e3 * per_interval:.1f} ms of stepping without "
               f"measurements): {100 * mc['sample_s'] / per_interval:.1f} % of the run")
     if not args.no_render:
