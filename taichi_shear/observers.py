@@ -341,9 +341,11 @@ class Measurements:
         (V) or ``nu_drift``, the profile history must also hold still over the same window
         (:meth:`profile_drifts`): each wall's slip and the core volume fraction may change by at
         most that much between the window's two halves."""
+        w = max(2, window_steps // self.series_every)
+        if len(self._series["T"]) + len(self.pending) < w:  # too short: no copy-out to say so
+            return None
         series = self.series  # the rows copied out first
         s = {k: np.asarray(series[k]) for k in ("step", "T")}  # what the test reads
-        w = max(2, window_steps // self.series_every)
         first = int(np.searchsorted(s["step"], after_step, side="right"))
         accept = None
         if slip_drift is not None or nu_drift is not None:
@@ -353,8 +355,7 @@ class Measurements:
                     bound is None or abs(d[key]) <= bound
                     for key, bound in (("slip_bottom", slip_drift), ("slip_top", slip_drift),
                                        ("nu_core", nu_drift)))
-        k = (M.steady_index(s["T"], w, tol, drift, first, fraction, accept)
-             if len(s["T"]) >= w else None)
+        k = M.steady_index(s["T"], w, tol, drift, first, fraction, accept)
         return None if k is None else int(s["step"][k])
 
     def profile_drifts(self, step0: int, step1: int) -> dict | None:
