@@ -285,6 +285,10 @@ class Simulation:
         run did; the time counts as JIT."""
         key = (id(self.engine), id(sampler))
         if key not in self._compiled:
+            if self.params.run.progress:
+                sys.stderr.write("compiling the stepping kernel (Taichi's offline cache keeps "
+                                 "it for later runs)\n")
+                sys.stderr.flush()
             t0 = time.perf_counter()
             self.engine.advance(0, 0, sampler)
             self.timings["jit_s"] += time.perf_counter() - t0
@@ -304,9 +308,9 @@ class Simulation:
         steps by the free flight (Engine.advance: no launch of the sampler's own)."""
         steps = self.params.run.steps if steps is None else int(steps)
         target = self.step + steps
-        progress = Progress(self, target) if self.params.run.progress else None
         filler = self._row_filler()
         self._compile(filler.launch_sampler(self) if filler is not None else None)
+        progress = Progress(self, target) if self.params.run.progress else None  # after it
         step = self.step  # the engine's counter is read once a launch (a field read each)
         while step < target:
             sampler = filler.launch_sampler(self) if filler is not None else None
