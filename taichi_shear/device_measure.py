@@ -367,6 +367,12 @@ class DeviceSampler:
                     profile[r, f, k] = self.profile[r, f, k]
         self.next_row[None] = 0
 
+    def row_temperature(self, row: int) -> float:
+        """The temperature of waiting row ``row`` (one field read; the row stays waiting)."""
+        if not 0 <= row < self.rows:
+            raise IndexError(f"row {row}: {self.rows} rows are waiting")
+        return float(self.series[row, ROW_T])
+
     def trapping(self) -> dict:
         """The trapping state: trap_since, trap_wall (per flowing sphere), the finished
         trappings' count and summed steps; per sphere in id order."""

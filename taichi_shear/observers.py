@@ -101,6 +101,8 @@ class Measurements:
         self.dev = None  # the DeviceSampler of a live run
         self._filled_at: int | None = None  # the step whose row a launch filled
         self.launch_rows = 0  # rows the engine's launches filled (the rest: the sampler's own)
+        self._pending_T: list[float] = []  # T of the first waiting rows, read for the steady test
+        self._steady_cache: dict | None = None  # the recorded (step, T) as arrays (_steady_arrays)
         self.pending: list[tuple] = []  # its rows not copied out yet: (step, time, profile,
         #                                 history, the engine's wall_steps0)
         if sim is not None:
@@ -211,6 +213,7 @@ class Measurements:
         from .device_measure import ROW_STEPS, ROW_T, ROW_TRAP_BOTTOM, ROW_TRAP_TOP, ROW_WALL
 
         rows, self.pending = self.pending, []
+        self._pending_T = []
         series, profiles = self.dev.take()
         step, time, profile, history, steps0 = (list(c) for c in zip(*rows))
         self._record_series(step, time, series[:, ROW_T],
@@ -342,10 +345,9 @@ class Measurements:
         (:meth:`profile_drifts`): each wall's slip and the core volume fraction may change by at
         most that much between the window's two halves."""
         w = max(2, window_steps // self.series_every)
-        if len(self._series["T"]) + len(self.pending) < w:  # too short: no copy-out to say so
+        if len(self._series["T"]) + len(self.pending) < w:  # too short to pass
             return None
-        series = self.series  # the rows copied out first
-        s = {k: np.asarray(series[k]) for k in ("step", "T")}  # what the test reads
+        s = dict(zip(("step", "T"), self._steady_arrays()))  # what the test reads
         first = int(np.searchsorted(s["step"], after_step, side="right"))
         accept = None
         if slip_drift is not None or nu_drift is not None:
@@ -357,6 +359,31 @@ class Measurements:
                                        ("nu_core", nu_drift)))
         k = M.steady_index(s["T"], w, tol, drift, first, fraction, accept)
         return None if k is None else int(s["step"][k])
+
+    def _steady_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(step, T) of every sample so far, for the steady test after each chunk of a run.
+        The recorded samples are converted only once: they are kept in arrays grown in place.
+        The device's waiting rows are not copied out: their T is read from the device one
+        field read a row, each row once.  (A copy-out after every chunk cost 13-16 % of a
+        free-flight run, a conversion of the whole series each time O(n) a test.)"""
+        steps, temps = self._series["step"], self._series["T"]
+        c, n = self._steady_cache, len(temps)
+        if c is None or c["src"] is not temps or c["n"] > n:  # new, or the series replaced
+            c = self._steady_cache = {"src": temps, "n": 0, "step": np.empty(0, np.int64),
+                                      "T": np.empty(0)}
+        if n > c["n"]:
+            if n > len(c["T"]):  # room for twice as many: amortised O(1) a sample
+                for k in ("step", "T"):
+                    grown = np.empty(max(2 * n, 64), dtype=c[k].dtype)
+                    grown[: c["n"]] = c[k][: c["n"]]
+                    c[k] = grown
+            c["step"][c["n"]: n] = steps[c["n"]: n]
+            c["T"][c["n"]: n] = temps[c["n"]: n]
+            c["n"] = n
+        while len(self._pending_T) < len(self.pending):
+            self._pending_T.append(self.dev.row_temperature(len(self._pending_T)))
+        return (np.concatenate([c["step"][:n], [r[0] for r in self.pending]]).astype(np.int64),
+                np.concatenate([c["T"][:n], self._pending_T]))
 
     def profile_drifts(self, step0: int, step1: int) -> dict | None:
         """Change (second half's mean minus first half's) of each wall's slip (V), the core
@@ -450,7 +477,7 @@ class Measurements:
         return st
 
     def load_state(self, st: dict) -> None:
-        self.pending = []
+        self.pending, self._pending_T = [], []
         self._series = {k: list(st[f"series_{k}"]) for k in SERIES}
         self._profiles = {k: list(st[f"profile_{k}"]) for k in PROFILE_FIELDS}
         self._profile_steps = [int(s) for s in st["profile_steps"]]

@@ -145,3 +145,25 @@ def test_rows_filled_in_the_free_flights_launch_equal_the_samplers_own():
     ha, hb = fused.history_arrays(), own.history_arrays()
     for k in PROFILE_FIELDS:
         np.testing.assert_array_equal(ha[k], hb[k])
+
+
+def test_the_steady_test_reads_the_waiting_rows_without_a_copy_out():
+    """The steady test after every chunk reads the device's waiting rows' temperatures one by
+    one and keeps the recorded series as arrays: it copies nothing out, and it finds what the
+    test on the whole copied-out series finds, chunk by chunk, on a twin run."""
+    from taichi_shear.measure import steady_index
+
+    runs = [Simulation(make_params(CELL, {"e": 0.8}, {}).validate()) for _ in range(2)]
+    live, ref = (Measurements(sim, **OPTIONS) for sim in runs)
+    window, tol = 8 * OPTIONS["series_every"], 0.3
+    found = []
+    for chunk in range(30):
+        for sim in runs:
+            sim.advance(OPTIONS["series_every"])
+        got = live.steady_step(window, tol, None, -1, 0.5)
+        assert len(live.pending) == chunk + 1  # every row still waiting on the device
+        s = ref.series_arrays()
+        k = steady_index(s["T"], 8, tol, None, 0, 0.5)
+        assert got == (None if k is None else int(s["step"][k]))
+        found.append(got)
+    assert found[0] is None and any(f is not None for f in found), found
