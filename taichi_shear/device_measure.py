@@ -155,8 +155,8 @@ class DeviceSampler:
         pass over the spheres and (``slices``) one over their contacts.  No runtime arguments
         (each costs the launch ~4 us on the host): the row is the device's counter, the step
         the engine's, ``slices`` a compile-time switch (two small kernels; the row code
-        itself takes it as a runtime flag, so the free flight's launch inlines one copy).  In serial mode the
-        whole sample is one task (each top-level loop of a kernel pays a thread-pool hand-off
+        itself takes it as a runtime flag, so the free flight's launch inlines one copy).  In
+        serial mode the whole sample is one task (each top-level loop of a kernel pays a thread-pool hand-off
         on the CPU, more than these loops' arithmetic on the paper's cell); in parallel mode a
         loop per pass.  (The free flight's launch fills its rows itself: :meth:`fill_row`.)"""
         if ti.static(self.serial):
@@ -319,7 +319,7 @@ class DeviceSampler:
         con = self.con[k] / self.slab
         vals = ti.Vector([w / self.slab, u, t, kin[1, 1] + con[1, 1], -(kin[0, 1] + con[0, 1]),
                           kin[1, 1], con[1, 1], -kin[0, 1], -con[0, 1]], dt=ti.f64)
-        for f in ti.static(range(len(PROFILE_FIELDS))):
+        for f in ti.static(range(NFIELDS)):
             self.profile[row, f, k] = vals[f]
 
     # ------------------------------------------------------------------ host side

@@ -12,9 +12,10 @@ Its whole state round-trips through :meth:`state` / :meth:`load_state` (checkpoi
 
 On a live run the samples are taken on the device (:class:`taichi_shear.device_measure.
 DeviceSampler`: one launch per sample into a buffer there, or with the free flight the row
-filled at the end of the engine's own launch: :meth:`launch_sampler`) and copied out only when something
-reads them (:meth:`sync`: the results, a checkpoint, the steady test, the live status); the
-NumPy estimators of :mod:`taichi_shear.measure` measure snapshots handed to :meth:`sample` (a
+filled at the end of the engine's own launch: :meth:`launch_sampler`) and copied out only
+when something reads them (:meth:`sync`: the results, a checkpoint, the live status); the
+steady test reads the waiting rows' temperatures alone.  The NumPy estimators of
+:mod:`taichi_shear.measure` measure snapshots handed to :meth:`sample` (a
 saved run's, or a live one's with ``device=False``), and the two agree to rounding.
 """
 
@@ -362,28 +363,22 @@ class Measurements:
 
     def _steady_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """(step, T) of every sample so far, for the steady test after each chunk of a run.
-        The recorded samples are converted only once: they are kept in arrays grown in place.
+        The recorded samples are converted to arrays once, when they are new.
         The device's waiting rows are not copied out: their T is read from the device one
         field read a row, each row once.  (A copy-out after every chunk cost 13-16 % of a
         free-flight run, a conversion of the whole series each time O(n) a test.)"""
         steps, temps = self._series["step"], self._series["T"]
-        c, n = self._steady_cache, len(temps)
-        if c is None or c["src"] is not temps or c["n"] > n:  # new, or the series replaced
-            c = self._steady_cache = {"src": temps, "n": 0, "step": np.empty(0, np.int64),
+        c = self._steady_cache
+        if c is None or c["src"] is not temps or len(c["T"]) > len(temps):  # the series replaced
+            c = self._steady_cache = {"src": temps, "step": np.empty(0, np.int64),
                                       "T": np.empty(0)}
-        if n > c["n"]:
-            if n > len(c["T"]):  # room for twice as many: amortised O(1) a sample
-                for k in ("step", "T"):
-                    grown = np.empty(max(2 * n, 64), dtype=c[k].dtype)
-                    grown[: c["n"]] = c[k][: c["n"]]
-                    c[k] = grown
-            c["step"][c["n"]: n] = steps[c["n"]: n]
-            c["T"][c["n"]: n] = temps[c["n"]: n]
-            c["n"] = n
+        n0 = len(c["T"])  # the samples recorded since the last call, converted once
+        c["step"] = np.concatenate([c["step"], np.asarray(steps[n0:], dtype=np.int64)])
+        c["T"] = np.concatenate([c["T"], np.asarray(temps[n0:], dtype=float)])
         while len(self._pending_T) < len(self.pending):
             self._pending_T.append(self.dev.row_temperature(len(self._pending_T)))
-        return (np.concatenate([c["step"][:n], [r[0] for r in self.pending]]).astype(np.int64),
-                np.concatenate([c["T"][:n], self._pending_T]))
+        return (np.concatenate([c["step"], np.array([r[0] for r in self.pending], np.int64)]),
+                np.concatenate([c["T"], self._pending_T]))
 
     def profile_drifts(self, step0: int, step1: int) -> dict | None:
         """Change (second half's mean minus first half's) of each wall's slip (V), the core
