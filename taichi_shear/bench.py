@@ -496,7 +496,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"taichi: arch {sim.backend['backend']}, mode {sim.mode}, threads {args.threads}, "
           f"free flight {'on' if sim.engine.lazy else 'off'}, "
           f"{'no measurements (--bare)' if args.bare else 'the default measurements on'}, "
-          f"{args.precision}, skin {args.skin}, dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
+          f"{args.precision}, skin {sim.engine.skin:g}{' (auto)' if args.skin == 0 else ''}, "
+          f"dt = t_c/{sim.contact['t_c_over_dt']:.0f} = "
           f"{sim.dt:.4g}")
     if args.n != PAPER_N and not args.no_lammps and args.lammps_bench:
         print("LAMMPS peer not run: its bench.sh times the paper's cell only")

@@ -31,6 +31,14 @@ capacity for the given n (scenes.lattice_capacity) is checked as well."""
 IMPOSED_STEP_SHARE = 0.5
 """Share of the drift guard's bound (skin/2 per step) that the fastest imposed velocity of a
 simple-shear box, shear_rate L/2, may use; the rest is left to the velocity fluctuations."""
+STEP_SKIN = 0.02
+"""run.skin = 0 (auto) where every sphere and pair is stepped (d): the step-by-step schedules
+(one thread with run.free_flight off, the team, the parallel mode) are fastest near it on the
+paper's cell (docs/benchmarks.md)."""
+FREE_FLIGHT_SKIN = 0.08
+"""run.skin = 0 (auto) where the free flight's lazy schedule runs (d): a pair costs nothing
+between its checks there, while a list build is O(N) and took half of the run's time at 0.02;
+0.08 ran 1.3-2x faster than 0.02 from the paper's cell to N = 10^6 (docs/benchmarks.md)."""
 
 
 class ParameterError(ValueError):
@@ -234,12 +242,16 @@ class RunParams:
     steps: int = spec(20000, int, lo=0, hi=10**12, doc="time steps to run")
     dt: float = spec(0.0, float, lo=0.0, unit="d/V", doc="time step; 0: t_c / steps_per_contact")
     steps_per_contact: float = spec(30.0, float, lo=1.0, doc="t_c / dt when dt = 0")
-    skin: float = spec(0.02, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
-                       doc="neighbour-list skin")
+    skin: float = spec(0.0, float, lo=0.0, hi=0.5, unit="d",
+                       doc="neighbour-list skin; 0: auto, 0.08 where the free flight's lazy "
+                           "schedule runs (serial, one thread, f64, no sliding box), 0.02 "
+                           "otherwise; it changes no result, only the speed")
     precision: str = spec("f64", str, choices=U.PRECISIONS, doc="floating-point precision")
     arch: str = spec("cpu", str, choices=U.ARCHES, doc="Taichi backend")
     threads: int = spec(1, int, lo=1, hi=1024,
-                        doc="CPU threads: a team in the serial mode's kernel, or parallel loops")
+                        doc="CPU threads: a team in the serial mode's kernel, or parallel loops; "
+                            "either steps every sphere (no free flight), so one thread, the "
+                            "default, ran fastest on every CPU cell measured (docs/benchmarks.md)")
     team_watch: bool = spec(True, bool,
                             doc="a team that waits at its barriers longer than one thread would "
                                 "take goes on with one thread (off: it runs on, so runs at one "
@@ -379,6 +391,32 @@ class Params:
             return self.run.mode
         return "serial" if self.run.arch == "cpu" else "parallel"
 
+    def lazy_schedule(self) -> bool:
+        """Whether the engine runs the free flight's lazy schedule (Engine.lazy): run.free_flight
+        in f64, the serial mode with one thread, and no sliding (Lees-Edwards) box."""
+        r = self.run
+        sliding = self.scene.kind == "simple_shear" and self.scene.shear_rate != 0.0
+        return (r.free_flight and r.precision == "f64" and self.resolved_mode() == "serial"
+                and r.threads == 1 and not sliding)
+
+    def list_skin(self) -> float:
+        """The neighbour-list skin (d): run.skin, with 0 (auto) resolved by the schedule:
+        FREE_FLIGHT_SKIN for the lazy one where the cell's periodic sides hold 3 cells of
+        1 + FREE_FLIGHT_SKIN (the list's grid), else STEP_SKIN."""
+        if self.run.skin > 0:
+            return self.run.skin
+        if self.lazy_schedule() and self._periodic_side() >= 3 * (1.0 + FREE_FLIGHT_SKIN):
+            return FREE_FLIGHT_SKIN
+        return STEP_SKIN
+
+    def _periodic_side(self) -> float:
+        """The cell's shortest periodic side (d): min(lx, lz) of the shear cell, the box's side
+        (from scene.n and scene.phi) of the box scenes."""
+        s = self.scene
+        if s.kind == "shear":
+            return min(s.lx, s.lz)
+        return (max(s.n, 1) * SPHERE_VOLUME / s.phi) ** (1 / 3)
+
     # ------------------------------------------------------------------ validation
     def validate(self) -> Params:
         """Check every field and the cross-field constraints; raise ParameterError on the first
@@ -440,7 +478,7 @@ class Params:
     def _check_geometry(self) -> None:
         from . import scenes  # NumPy only
 
-        s, r_list = self.scene, 1.0 + self.run.skin
+        s, r_list = self.scene, 1.0 + self.list_skin()
         if s.kind == "shear":
             for name, length in (("scene.lx", s.lx), ("scene.lz", s.lz)):
                 if length < 3 * r_list:
@@ -490,7 +528,7 @@ class Params:
     def _check_shear_rate(self, side: float) -> None:
         """The imposed velocity at the box's edge, shear_rate L/2, may move a sphere at most
         IMPOSED_STEP_SHARE of the drift guard's skin/2 in one step."""
-        dt, skin = self.time_step(), self.run.skin
+        dt, skin = self.time_step(), self.list_skin()
         top = IMPOSED_STEP_SHARE * 0.5 * skin / (0.5 * side * dt)
         if self.scene.shear_rate > top:
             raise ParameterError(
@@ -498,7 +536,7 @@ class Params:
                 f"shear_rate L/2, L = {side:.3g} d) by {self.scene.shear_rate * side / 2 * dt:.3g}"
                 f" d a step, more than {IMPOSED_STEP_SHARE:g} x skin/2 = "
                 f"{IMPOSED_STEP_SHARE * 0.5 * skin:.3g} d; allowed: (0, {top:.4g}] V/d for this "
-                f"box, dt and run.skin (or raise run.skin, or lower dt)")
+                f"box, dt and skin {skin:g} d (raise run.skin, or lower dt)")
 
     # ------------------------------------------------------------------ dict / TOML
     def to_dict(self) -> dict:

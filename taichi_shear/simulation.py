@@ -146,9 +146,10 @@ class Simulation:
         g_pp, g_w = self.params.contact.damping()
         r, c = self.params.run, self.params.contact
         dtype = backend.dtype(r.precision)
-        key = (scene_key(self.scene), c.kn, r.skin, r.max_overlap, str(dtype), self.mode,
+        skin = self.params.list_skin()
+        key = (scene_key(self.scene), c.kn, skin, r.max_overlap, str(dtype), self.mode,
                row_cap, self.team, c.dashpot, r.free_flight)
-        return reuse.make(E.Engine, key, self.scene, c.kn, g_pp, g_w, self.dt, r.skin,
+        return reuse.make(E.Engine, key, self.scene, c.kn, g_pp, g_w, self.dt, skin,
                           r.max_overlap, dtype, self.mode, row_cap, self.team, c.dashpot,
                           r.free_flight)
 
@@ -417,7 +418,7 @@ class Simulation:
                       "mean_volume_fraction": sc.mean_volume_fraction, **sc.info},
             "backend": self.backend,
             "mode": self.mode,
-            "neighbor_list": {"builds": self.engine.list_builds(),
+            "neighbor_list": {"skin": self.engine.skin, "builds": self.engine.list_builds(),
                               "row_capacity": self.row_capacity, "overflows": self.overflows},
             "step": self.step,
             "time": self.time,

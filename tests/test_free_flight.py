@@ -27,6 +27,8 @@ def paper_cell(monkeypatch, lazy: bool, free_flight: bool = True) -> Simulation:
     p.run.free_flight = free_flight
     sim = Simulation(p.validate())
     assert sim.engine.lazy == (lazy and free_flight)
+    if lazy:  # the parameters' own prediction (it picks the automatic skin) is the engine's
+        assert sim.params.lazy_schedule() == sim.engine.lazy
     return sim
 
 

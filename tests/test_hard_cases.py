@@ -77,7 +77,7 @@ def test_many_spheres_crossing_periodic_boundaries_at_once():
     assert np.abs(d).max() < 1e-9
     sim.engine.rebuild()
     got = set(zip(*[a.tolist() for a in sim.engine.listed_pairs()]))
-    want = {(i, j) for i, j in brute_force_pairs(x, 300, box, 1.0 + sim.params.run.skin, True)
+    want = {(i, j) for i, j in brute_force_pairs(x, 300, box, 1.0 + sim.params.list_skin(), True)
             if j > i}
     assert got == want
 

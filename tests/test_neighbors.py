@@ -31,7 +31,7 @@ def listed_pairs(sim):
 
 def expected(sim, x):
     sc = sim.scene
-    pairs = brute_force_pairs(x, sc.n_flow, sc.box, 1.0 + sim.params.run.skin, sc.periodic_y)
+    pairs = brute_force_pairs(x, sc.n_flow, sc.box, 1.0 + sim.params.list_skin(), sc.periodic_y)
     if sim.mode == "serial":  # half list: each flowing pair once, in the row of its lower index
         pairs = {(i, j) for i, j in pairs if j > i}
     return pairs

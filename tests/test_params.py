@@ -24,7 +24,7 @@ BAD = [
     ({"scene": {"flat_walls": "yes"}}, "scene.flat_walls", "boolean"),
     ({"run": {"steps_per_contact": 4.0}}, "run.steps_per_contact", "stability bound"),
     ({"run": {"dt": 0.001}}, "run.dt", "stability bound"),
-    ({"run": {"skin": 0.0}}, "run.skin", "(0, 0.5]"),
+    ({"run": {"skin": -0.01}}, "run.skin", "[0, 0.5]"),
     ({"run": {"precision": "f16"}}, "run.precision", "one of"),
     ({"run": {"arch": "tpu"}}, "run.arch", "one of"),
     ({"run": {"threads": 0}}, "run.threads", "[1, 1024]"),
@@ -121,3 +121,27 @@ def test_a_saved_run_keeps_what_was_in_effect_when_it_was_made():
     assert p.run.free_flight is False
     assert p.scene.kind == "simple_shear" and p.scene.n == 500
     assert Params().run.free_flight is True  # a new run's default
+
+
+@pytest.mark.parametrize("run, scene, lazy, want", [
+    ({}, {}, True, 0.08),                                   # the free flight's lazy schedule
+    ({"skin": 0.05}, {}, True, 0.05),                       # a skin given is kept
+    ({"free_flight": False}, {}, False, 0.02),              # every sphere stepped
+    ({"threads": 2}, {}, False, 0.02),                      # the team
+    ({"mode": "parallel"}, {}, False, 0.02),
+    ({"precision": "f32"}, {}, False, 0.02),
+    ({}, {"lx": 3.1, "n": 100}, True, 0.02),                # 3 cells of 1.08 d do not fit
+    ({}, {"kind": "box", "n": 400, "phi": 0.2}, True, 0.08),
+    ({}, {"kind": "simple_shear", "n": 400, "phi": 0.2, "shear_rate": 0.5}, False, 0.02),
+])
+def test_the_automatic_skin_follows_the_schedule(run, scene, lazy, want):
+    """run.skin = 0 (the default) resolves to the free flight's skin where its lazy schedule
+    runs and the cell's grid takes it, else to the step-by-step skin (the simple-shear box
+    slides: no lazy schedule)."""
+    from taichi_shear.params import FREE_FLIGHT_SKIN, STEP_SKIN
+
+    assert (FREE_FLIGHT_SKIN, STEP_SKIN) == (0.08, 0.02)
+    p = Params.from_dict({"scene": scene, "run": run}).validate()
+    assert Params().run.skin == 0.0
+    assert p.list_skin() == want
+    assert p.lazy_schedule() == lazy

@@ -111,7 +111,7 @@ def test_list_stays_exact_as_the_images_slide():
     fresh build lists exactly the brute-force pairs within the list radius."""
     sim = make_sim(SHEAR, {"e": 0.7}, {"steps_per_launch": 700})
     eng, sc = sim.engine, sim.scene
-    r_list = 1.0 + sim.params.run.skin
+    r_list = 1.0 + sim.params.list_skin()
     seen = 0
     for _ in range(6):
         sim.run(4000)

@@ -25,7 +25,8 @@ p = Params.from_dict({
     "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
               "seed": 5, "placement": "lattice"},
     "contact": {"e": 0.7},
-    "run": {"threads": threads, "progress": False, "steps": 3000}}).validate()
+    # one skin for both (auto gives one thread's lazy schedule a thicker one): the same builds
+    "run": {"threads": threads, "progress": False, "steps": 3000, "skin": 0.02}}).validate()
 # every launch counts as lost to one thread ("losing"); the other cases test the team's own
 # arithmetic, which a busy test machine must not switch off half-way (run.team_watch off)
 losing = "losing" in sys.argv[4:]
