@@ -37,6 +37,9 @@ ROUNDING_ULPS = 4.0
 """Rounding allowance of the closing bound, in units of the precision's epsilon times the cell's
 largest coordinate: a stored coordinate moves by dt v plus up to half an ulp a drift, and a
 pair's separation is the difference of two of them."""
+FORWARD_COLUMNS = ((1, -1), (1, 0), (1, 1), (0, 1))
+"""(x, y) offsets of the cell columns a sphere scans in the half-stencil build (all three z
+cells each); their mirror images (-x, -y) are the columns the spheres there scan towards it."""
 
 
 @data_oriented
@@ -154,17 +157,83 @@ class NeighborList:
             if (j > i) if ti.static(self.half) else (j != i):
                 d = displacement(xs[i], xs[j], box, shift, self.periodic_y, self.sliding)
                 if d.norm_sqr() < r2max:
-                    if n < self.row_capacity:
-                        k = n
-                        while k > 0:
-                            prev = self.nbr[i, k - 1]
-                            if prev < j:
-                                break
-                            self.nbr[i, k] = prev
-                            k -= 1
-                        self.nbr[i, k] = j
+                    self.insert_sorted(i, n, j)
                     n += 1
         return n
+
+    @ti.func
+    def insert_sorted(self, r, n, j):
+        """Put partner j among row r's first n partners, kept sorted by index, if the row has
+        room (past the capacity the row only counts: overflow)."""
+        if n < self.row_capacity:
+            k = n
+            while k > 0:
+                prev = self.nbr[r, k - 1]
+                if prev < j:
+                    break
+                self.nbr[r, k] = prev
+                k -= 1
+            self.nbr[r, k] = j
+
+    # ------------------------------------------------------------------ rows, half stencil
+    @ti.func
+    def build_rows_half(self, xs: ti.template(), box, shift):
+        """Every row of the half list, from each sphere's half of the 27 cells around it (its
+        own cell's higher indices, the next cell along z, and the four columns FORWARD_COLUMNS,
+        whose mirror images are the other four): each pair within r_list is met once, from one
+        of its two spheres, and goes into the row of its lower index, kept sorted; so the rows
+        are build_row's, with half the distance checks.  Serial code only (rows are written
+        from any sphere), and not in a sliding box (its cells across the y faces are offset,
+        which breaks the mirror symmetry)."""
+        for i in range(self.n_flow):
+            self.count[i] = 0
+        for i in range(self.n_all):
+            self.scan_half(i, xs, box, shift)
+        for i in range(self.n_flow):
+            ti.atomic_max(self.need_row[None], self.count[i])
+            self.count[i] = ti.min(self.count[i], self.row_capacity)
+
+    @ti.func
+    def scan_half(self, i, xs: ti.template(), box, shift):
+        """Sphere i's pairs in its half of the cells around it (build_rows_half)."""
+        ci = self.cell_coords(xs[i])
+        nz = self.dims[2]
+        own = self.cell_index(ci[0], ci[1], 0)
+        c = own + ci[2]
+        self.scan_pairs(i, self.cell_start[c], self.cell_start[c + 1], True, xs, box, shift)
+        c = own + self.wrap_cell(ci[2] + 1, 2)
+        self.scan_pairs(i, self.cell_start[c], self.cell_start[c + 1], False, xs, box, shift)
+        for q in ti.static(range(len(FORWARD_COLUMNS))):
+            cy = ci[1] + FORWARD_COLUMNS[q][1]
+            if ti.static(self.periodic_y):
+                cy = self.wrap_cell(cy, 1)
+            cx = self.wrap_cell(ci[0] + FORWARD_COLUMNS[q][0], 0)
+            if cy >= 0 and cy < self.dims[1]:
+                base = self.cell_index(cx, cy, 0)
+                if ci[2] >= 1 and ci[2] <= nz - 2:
+                    self.scan_pairs(i, self.cell_start[base + ci[2] - 1],
+                                    self.cell_start[base + ci[2] + 2], False, xs, box, shift)
+                else:
+                    for oz in range(-1, 2):
+                        c = base + self.wrap_cell(ci[2] + oz, 2)
+                        self.scan_pairs(i, self.cell_start[c], self.cell_start[c + 1], False,
+                                        xs, box, shift)
+
+    @ti.func
+    def scan_pairs(self, i, lo, hi, own_cell, xs: ti.template(), box, shift):
+        """The pairs of sphere i with the spheres by_cell[lo:hi] (in i's own cell only those
+        of higher index) within r_list, each into the row of its lower index where that
+        sphere flows; the displacement is taken from the lower index, as build_row does."""
+        r2max = self.r_list * self.r_list
+        for s in range(lo, hi):
+            j = self.by_cell[s]
+            a, b = ti.min(i, j), ti.max(i, j)
+            if a < self.n_flow and (j > i or not own_cell):
+                d = displacement(xs[a], xs[b], box, shift, self.periodic_y, self.sliding)
+                if d.norm_sqr() < r2max:
+                    n = self.count[a]
+                    self.insert_sorted(a, n, b)
+                    self.count[a] = n + 1
 
     @ti.func
     def column_x(self, cx, x, box, shift, cross):
@@ -327,8 +396,11 @@ class ListLifecycle:
         """Bin every sphere and rebuild every row (serial inside a serial kernel; as parallel
         top-level loops when called directly from a kernel)."""
         self.bin_spheres()
-        for i in range(self.n_flow):
-            self.nl.build_row(i, self.x, self.box, self.member_shift(0))
+        if ti.static(self.mode == "serial" and not self.sliding):
+            self.nl.build_rows_half(self.x, self.box, self.member_shift(0))
+        else:
+            for i in range(self.n_flow):
+                self.nl.build_row(i, self.x, self.box, self.member_shift(0))
         if self.nl.overflowed_ti():
             self.status[None] = OVERFLOW
         elif ti.static(self.mode == "serial"):

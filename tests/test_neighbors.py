@@ -3,6 +3,7 @@ cross the periodic boundaries and in the sheared cell (walls included), in both 
 
 import numpy as np
 import pytest
+import taichi as ti
 from conftest import make_sim
 
 from taichi_shear.neighbors import brute_force_pairs
@@ -63,3 +64,45 @@ def test_list_matches_brute_force_shear_cell(mode):
     got, want = listed_pairs(sim), expected(sim, x)
     assert any(j >= sim.scene.n_flow for _, j in want)  # wall spheres are listed
     assert got == want
+
+
+@ti.kernel
+def _rows_from_the_full_stencil(e: ti.template()):
+    """Every row rebuilt the way the team's members and the parallel mode build theirs: each
+    flowing sphere scans all 27 cells around it (NeighborList.build_row)."""
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        e.bin_spheres()
+        for i in range(e.n_flow):
+            e.nl.build_row(i, e.x, e.box, e.member_shift(0))
+
+
+def _rows(sim):
+    nl = sim.engine.nl
+    count, nbr = nl.count.to_numpy(), nl.nbr.to_numpy()
+    return [nbr[i, : count[i]].copy() for i in range(sim.scene.n_flow)]
+
+
+@pytest.mark.parametrize("scene, steps", [
+    ({"n": 500, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.2}, 2000),
+    ({"n": 150, "lx": 3.4, "lz": 3.4, "h": 30.0, "init": "linear", "init_fluct": 0.2}, 2000),
+    ({"kind": "box", "n": 36, "phi": 0.5, "seed": 3}, 500),     # 3 cells a side: every face
+    ({"kind": "box", "n": 600, "phi": 0.55, "seed": 1}, 500),
+])
+def test_the_half_stencil_build_gives_the_full_stencils_rows(scene, steps):
+    """The serial build scans half the cells around each sphere (build_rows_half) and files
+    each pair in the row of its lower index: its rows equal the full stencil's, partner for
+    partner in the same (sorted) order, so the force sums run in the same order."""
+    sim = make_sim(scene, run={"skin": 0.1, "max_overlap": 0.45})
+    assert sim.mode == "serial"
+    sim.run(steps)
+    sim.engine.rebuild()
+    half = _rows(sim)
+    assert min(sim.engine.nl.dims) >= 3 and sum(len(r) for r in half) > sim.scene.n_flow
+    if scene.get("kind") == "box" and scene["n"] == 36:
+        assert sim.engine.nl.dims == (3, 3, 3)
+    _rows_from_the_full_stencil(sim.engine)
+    full = _rows(sim)
+    for i, (a, b) in enumerate(zip(half, full)):
+        assert np.array_equal(a, b), f"row {i}: {a} against {b}"
+        assert np.all(np.diff(a) > 0)
