@@ -245,15 +245,17 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
                 self.member_steps(slot // TEAM_SLOT, nsteps)
 
     @ti.kernel
-    def _advance_lazy(self, nsteps: ti.i32, sample: ti.i32, sampler: ti.template()):
-        """nsteps whole steps of the lazy schedule (freeflight.py), one thread; then, if the
+    def _advance_lazy(self, nsteps: ti.i32, resume: ti.i32, sample: ti.i32,
+                      sampler: ti.template()):
+        """nsteps whole steps of the lazy schedule (freeflight.py), one thread, from the last
+        launch's lazy state where ``resume`` (FreeFlight.ff_steps); then, if the
         launch completed them and ``sample`` asks (SAMPLE_SERIES, SAMPLE_PROFILE), a row of
         ``sampler``'s buffers (a DeviceSampler of this engine, or NO_SAMPLER: compiled
         without) while the spheres are still in cache, at no launch of its own."""
         ti.loop_config(serialize=True)
         for _ in range(1):
             s0 = self.steps[None]
-            self.ff_steps(nsteps)
+            self.ff_steps(nsteps, resume)
             if ti.static(sampler.active):
                 if sample != 0 and self.decision[None] == OK and self.steps[None] == s0 + nsteps:
                     sampler.fill_row(sample == SAMPLE_PROFILE)  # one copy of the row code
@@ -345,6 +347,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
     def _restart(self, close: bool) -> None:
         """Rebuild, start the buffers, sum the forces, then prime (``close`` False) or close
         the interrupted step (True): :meth:`_restart_serial`, or the same in parallel loops."""
+        self.ff_forget()
         if self.mode == "serial":
             self._restart_serial(close)
             return
@@ -373,6 +376,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
 
     def rebuild(self) -> None:
         """Rebuild the neighbour list now, at a step boundary (nothing else changes)."""
+        self.ff_forget()
         if self.mode == "serial":
             self._rebuild_serial()
         else:
@@ -401,7 +405,10 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
     def _step_kernel(self, nsteps: int, sample: int, sampler) -> None:
         """The serial mode's launch: the lazy schedule's (with its sampler) or the team's."""
         if self.lazy:
-            self._advance_lazy(nsteps, sample, NO_SAMPLER if sampler is None else sampler)
+            resume = int(self._ff_resumable)
+            self._ff_resumable = False  # until the launch has returned
+            self._advance_lazy(nsteps, resume, sample, NO_SAMPLER if sampler is None else sampler)
+            self._ff_resumable = True
         else:
             self._advance_serial(nsteps)
 

@@ -34,9 +34,13 @@ At any step of the paper's cell only a handful of spheres touch anything (8 cont
   than it must be (sometimes earlier than the step-by-step schedule); the forces do not depend
   on when the list was built or when a pair was checked, so the trajectory is the same.
 
-What this schedule does once per launch and per list build is O(N): at a launch's start every
-flowing sphere is active (the first drift sorts them into lazy and active), at a build and at
-the launch's end every lazy sphere is caught up.  Used in the serial mode with one thread and
+What this schedule does per list build is O(N): every lazy sphere is caught up, and every listed
+pair checked.  A launch ends with every lazy sphere caught up (so the host reads the state at a
+step boundary); the next launch goes on from where it stopped, lazy spheres, events and pair
+buckets as they were, unless the host wrote the state in between (:meth:`FreeFlight.ff_forget`,
+called by every engine method that does: load, rebuild, the restarts) or the launch stopped
+short; then it starts afresh, every flowing sphere active (the first drift sorts them into lazy
+and active) and every pair checked.  Used in the serial mode with one thread and
 f64 on a box that does not slide (Engine.lazy); the team, the parallel mode and f32 keep the
 step-by-step schedule (with quantised positions in f64, so the modes still agree bit for bit).
 """
@@ -57,7 +61,9 @@ BOUND_SCALE = 1.0
 that they catch a list that aged too slowly)."""
 EVENT_RING = 4096
 """Step buckets of the spheres' events (an event further ahead waits for its lap); a power of
-two, like PAIR_RING (a slot is an index's low bits)."""
+two, like PAIR_RING (a slot is an index's low bits).  Only the events within the launch are
+filed (ev_wait keeps the others' steps): most flights end in a contact long before their exit,
+and the buckets' linked lists cost a cache miss or two a sphere at large N."""
 PAIR_RING = 1024
 """Closing-travel buckets of the pairs; a pair further ahead is filed in the last and filed
 again when it comes up."""
@@ -92,6 +98,7 @@ class FreeFlight:
         self.ev_next = reuse.field(ti.i32, n_all)
         self.ev_prev = reuse.field(ti.i32, n_all)      # -1: first in its bucket
         self.ev_head = reuse.field(ti.i32, EVENT_RING if on else 1)
+        self.ev_wait = reuse.field(ti.i64, n_all)      # an event's step past the launch (-1: none)
         self.act = reuse.field(ti.i32, n_flow)         # the active spheres, by index
         self.inc = reuse.field(ti.i32, n_flow)         # spheres made active since the last drift
         self.pb_head = reuse.field(ti.i32, PAIR_RING if on else 1)
@@ -103,15 +110,18 @@ class FreeFlight:
         # whether the next forces check every pair; buckets per d of travel; the bound
         self.ff_n = reuse.field(ti.i32, 4)
         # counters since the engine was made (free_flight_stats): buckets visited, pairs filed
-        # again, pairs checked, flowing spheres' events, active drifts, steps
-        self.ff_stat = reuse.field(ti.i64, 6)
+        # again, pairs checked, flowing spheres' events, active drifts, steps, launches that
+        # went on from the last one's lazy state, launches in all
+        self.ff_stat = reuse.field(ti.i64, 8)
+        self.ff_live = reuse.field(ti.i32, ())  # 1: the last launch completed (its state goes on)
+        self._ff_resumable = False  # False: the host wrote the state since the last launch
         self.pb_base = reuse.field(ti.i64, ())
         self.ff_full = reuse.field(ti.i32, ())
         self.pb_per = reuse.field(ti.f64, ())
         self.ff_g = reuse.field(ti.f64, ())
         self.ff_b = reuse.field(ti.f64, ())
         self.ff_s0 = reuse.field(ti.i64, ())
-        self.ff_end = reuse.field(ti.i64, ())
+        self.ff_end = reuse.field(ti.i64, ())          # the launch's last step
 
     def free_flight_stats(self) -> dict:
         """What the lazy schedule did since the engine was made: per step, the flowing spheres
@@ -121,7 +131,14 @@ class FreeFlight:
         steps = max(int(s[5]), 1)
         return {"steps": int(s[5]), "drifts_per_step": s[4] / steps,
                 "pairs_checked_per_step": s[2] / steps, "buckets_per_step": s[0] / steps,
-                "filed_again_per_step": s[1] / steps, "events": int(s[3])}
+                "filed_again_per_step": s[1] / steps, "events": int(s[3]),
+                "launches": int(s[7]), "launches_resumed": int(s[6])}
+
+    def ff_forget(self) -> None:
+        """The host wrote the state (positions, velocities, accelerations, the step count or
+        the list): the next launch of the lazy schedule starts afresh instead of going on from
+        the last one's lazy spheres, events and pair buckets."""
+        self._ff_resumable = False
 
     # ------------------------------------------------------------------ lazy positions
     @ti.func
@@ -203,8 +220,10 @@ class FreeFlight:
 
     @ti.func
     def ff_schedule(self, i, due):
-        """File sphere i's event at step ``due`` (not filed past the launch's end)."""
+        """File sphere i's event at step ``due`` (past the launch's end: kept in ev_wait, and
+        filed by the launch it falls in, ff_file_waiting)."""
         self.ev_due[i] = -1
+        self.ev_wait[i] = -1
         if due <= self.ff_end[None]:
             slot = ti.cast(due & (EVENT_RING - 1), ti.i32)
             head = self.ev_head[slot]
@@ -214,6 +233,16 @@ class FreeFlight:
                 self.ev_prev[head] = i
             self.ev_head[slot] = i
             self.ev_due[i] = due
+        else:
+            self.ev_wait[i] = due
+
+    @ti.func
+    def ff_file_waiting(self):
+        """A launch that goes on from the last: the events that now fall within it filed."""
+        for i in range(self.n_all):
+            due = self.ev_wait[i]
+            if due >= 0 and due <= self.ff_end[None]:
+                self.ff_schedule(i, due)
 
     @ti.func
     def ff_unschedule(self, i):
@@ -227,6 +256,7 @@ class FreeFlight:
             if nxt >= 0:
                 self.ev_prev[nxt] = prv
             self.ev_due[i] = -1
+        self.ev_wait[i] = -1
 
     @ti.func
     def ff_make_lazy(self, i, step, v, x, dev2):
@@ -462,17 +492,17 @@ class FreeFlight:
 
     # ------------------------------------------------------------------ the schedule
     @ti.func
-    def ff_begin(self, s0, nsteps):
-        """A launch's start: every flowing sphere active, every wall sphere lazy with its
-        fold event, the bound started from the walls' deviations, every pair checked first."""
+    def ff_begin(self, s0):
+        """A fresh start: every flowing sphere active, every wall sphere lazy with its fold
+        event, the bound started from the walls' deviations, every pair checked first."""
         self.ff_s0[None] = s0
-        self.ff_end[None] = s0 + nsteps
         for b in range(EVENT_RING):
             self.ev_head[b] = -1
         for i in range(self.n_flow):
             self.act[i] = i
             self.ff_lazy[i] = 0
             self.ev_due[i] = -1
+            self.ev_wait[i] = -1
         self.ff_n[0] = self.n_flow
         self.ff_n[1] = 0
         self.ff_n[2] = 0
@@ -490,11 +520,20 @@ class FreeFlight:
         self.ff_full[None] = 1
 
     @ti.func
-    def ff_steps(self, nsteps):
+    def ff_steps(self, nsteps, resume):
         """nsteps whole steps of the lazy schedule (one thread): the step-by-step schedule's
-        steps (member_steps) with the same arithmetic, touching only what can change."""
+        steps (member_steps) with the same arithmetic, touching only what can change; from
+        the last launch's lazy state where ``resume`` (the host wrote nothing since, see
+        ff_forget) and that launch completed, else from a fresh start (ff_begin)."""
         s0 = self.steps[None]
-        self.ff_begin(s0, nsteps)
+        self.ff_end[None] = s0 + nsteps
+        self.ff_stat[7] += 1
+        if resume != 0 and self.ff_live[None] != 0:
+            self.ff_stat[6] += 1
+            self.ff_file_waiting()
+        else:
+            self.ff_begin(s0)
+        self.ff_live[None] = 0
         drifted = s0
         for s in range(nsteps):
             if self.decision[None] == OK:
@@ -516,8 +555,8 @@ class FreeFlight:
                     self.ff_stat[5] += 1
                     self.decision[None] = self.status[None]
         self.ff_catch_up_all(drifted)
-        if self.decision[None] == OK and self.steps[None] == s0 + nsteps and nsteps > 0:
-            for i in range(self.n_flow):
-                self.kick_one(i)
-        for i in range(self.n_all):
-            self.ff_lazy[i] = 0
+        if self.decision[None] == OK and self.steps[None] == s0 + nsteps:
+            if nsteps > 0:
+                for i in range(self.n_flow):  # the closing kick (a lazy sphere's acc is 0)
+                    self.kick_one(i)
+            self.ff_live[None] = 1

@@ -150,6 +150,7 @@ class EngineState:
     def _load_slots(self, x: np.ndarray, v: np.ndarray, acc: "np.ndarray | None") -> None:
         """Copy rows already in slot order in (positions put on the grid when they are
         quantised: freeflight.position_quantum)."""
+        self.ff_forget()
         if self.quantize:
             x = np.round(np.asarray(x, dtype=np.float64) / self.quantum) * self.quantum
         self.x.from_numpy(_padded(x, self.x.shape[0], self.dtype))

@@ -53,6 +53,30 @@ def test_free_flight_is_the_step_by_step_trajectory_over_1e5_steps(monkeypatch):
     assert stats["events"] > 0  # spheres crossed the periodic faces in free flight
 
 
+def test_launches_go_on_from_the_last_unless_the_host_wrote_the_state(monkeypatch):
+    """A launch of the lazy schedule goes on from the last one's lazy spheres, events and pair
+    buckets (no O(N) fresh start), unless the host wrote the state in between: here a
+    sphere's velocity (Simulation.set_state) and a list build (Engine.rebuild).  The next
+    launch then starts afresh, and the trajectory is still the step-by-step schedule's with
+    the same writes, bit for bit."""
+    ref = paper_cell(monkeypatch, False)
+    lazy = paper_cell(monkeypatch, True)
+    for sim in (ref, lazy):
+        sim.run(5000)
+        x, v = sim.engine.positions(), sim.engine.velocities()
+        v[7] += [0.3, 0.0, 0.2]
+        sim.set_state(x, v)
+        sim.run(3000)
+        sim.engine.rebuild()
+        sim.run(3000)
+    same_state(ref, lazy)
+    st = lazy.engine.free_flight_stats()
+    # 11 launches of 1000 steps (and set-up's 0-step one): fresh at the first, after the
+    # write and after the build; the others went on
+    assert st["launches"] - st["launches_resumed"] == 3, st
+    assert st["launches_resumed"] >= 8, st
+
+
 def box(monkeypatch, lazy: bool, phi: float = 0.2) -> Simulation:
     monkeypatch.setattr(freeflight, "LAZY", lazy)
     p = Params.from_dict({"scene": {"kind": "box", "n": 400, "phi": phi, "temperature": 1.0,
