@@ -39,7 +39,26 @@ largest coordinate: a stored coordinate moves by dt v plus up to half an ulp a d
 pair's separation is the difference of two of them."""
 FORWARD_COLUMNS = ((1, -1), (1, 0), (1, 1), (0, 1))
 """(x, y) offsets of the cell columns a sphere scans in the half-stencil build (all three z
-cells each); their mirror images (-x, -y) are the columns the spheres there scan towards it."""
+cells each; :func:`forward_column`); their mirror images (-x, -y) are the columns the spheres
+there scan towards it."""
+HALF_COLUMNS = 1 + len(FORWARD_COLUMNS)
+"""Columns of a sphere's half stencil: its own, then FORWARD_COLUMNS."""
+
+
+@ti.func
+def forward_column(q, cz):
+    """Column q of a sphere's half stencil (cell z coordinate cz) as (x offset, y offset, first
+    z cell, cells along z): q = 0 its own column from its own cell up by one, q = 1..4
+    FORWARD_COLUMNS[q - 1] from cz - 1 up by three (written out: a runtime q cannot index a
+    Python tuple)."""
+    ox, oy, z0, nc = 0, 0, cz, 2
+    if q >= 1:
+        z0, nc = cz - 1, 3
+        if q <= 3:
+            ox, oy = 1, q - 2
+        else:
+            oy = 1
+    return ox, oy, z0, nc
 
 
 @data_oriented
@@ -195,40 +214,42 @@ class NeighborList:
 
     @ti.func
     def scan_half(self, i, xs: ti.template(), box, shift):
-        """Sphere i's pairs in its half of the cells around it (build_rows_half)."""
+        """Sphere i's pairs in its half of the cells around it (build_rows_half): column 0 is
+        its own (its cell and the next along z), columns 1-4 the FORWARD_COLUMNS (three cells
+        along z each); a column's cells are one contiguous range of by_cell unless they wrap
+        along z.  One call of scan_pairs in runtime loops: each call site is compiled apart."""
         ci = self.cell_coords(xs[i])
         nz = self.dims[2]
-        own = self.cell_index(ci[0], ci[1], 0)
-        c = own + ci[2]
-        self.scan_pairs(i, self.cell_start[c], self.cell_start[c + 1], True, xs, box, shift)
-        c = own + self.wrap_cell(ci[2] + 1, 2)
-        self.scan_pairs(i, self.cell_start[c], self.cell_start[c + 1], False, xs, box, shift)
-        for q in ti.static(range(len(FORWARD_COLUMNS))):
-            cy = ci[1] + FORWARD_COLUMNS[q][1]
+        c0 = self.cell_index(ci[0], ci[1], ci[2])
+        own_lo, own_hi = self.cell_start[c0], self.cell_start[c0 + 1]
+        for q in range(HALF_COLUMNS):
+            ox, oy, z0, nc = forward_column(q, ci[2])
+            cy = ci[1] + oy
             if ti.static(self.periodic_y):
                 cy = self.wrap_cell(cy, 1)
-            cx = self.wrap_cell(ci[0] + FORWARD_COLUMNS[q][0], 0)
+            cx = self.wrap_cell(ci[0] + ox, 0)
             if cy >= 0 and cy < self.dims[1]:
                 base = self.cell_index(cx, cy, 0)
-                if ci[2] >= 1 and ci[2] <= nz - 2:
-                    self.scan_pairs(i, self.cell_start[base + ci[2] - 1],
-                                    self.cell_start[base + ci[2] + 2], False, xs, box, shift)
-                else:
-                    for oz in range(-1, 2):
-                        c = base + self.wrap_cell(ci[2] + oz, 2)
-                        self.scan_pairs(i, self.cell_start[c], self.cell_start[c + 1], False,
-                                        xs, box, shift)
+                wraps = z0 < 0 or z0 + nc > nz
+                for r in range(nc if wraps else 1):
+                    lo = self.cell_start[base + z0]
+                    hi = self.cell_start[base + z0 + nc]
+                    if wraps:
+                        c = base + self.wrap_cell(z0 + r, 2)
+                        lo, hi = self.cell_start[c], self.cell_start[c + 1]
+                    self.scan_pairs(i, lo, hi, own_lo, own_hi, xs, box, shift)
 
     @ti.func
-    def scan_pairs(self, i, lo, hi, own_cell, xs: ti.template(), box, shift):
-        """The pairs of sphere i with the spheres by_cell[lo:hi] (in i's own cell only those
-        of higher index) within r_list, each into the row of its lower index where that
-        sphere flows; the displacement is taken from the lower index, as build_row does."""
+    def scan_pairs(self, i, lo, hi, own_lo, own_hi, xs: ti.template(), box, shift):
+        """The pairs of sphere i with the spheres by_cell[lo:hi] (those of i's own cell,
+        by_cell[own_lo:own_hi], only where of higher index) within r_list, each into the row
+        of its lower index where that sphere flows; the displacement is taken from the lower
+        index, as build_row does."""
         r2max = self.r_list * self.r_list
         for s in range(lo, hi):
             j = self.by_cell[s]
             a, b = ti.min(i, j), ti.max(i, j)
-            if a < self.n_flow and (j > i or not own_cell):
+            if a < self.n_flow and (j > i or s < own_lo or s >= own_hi):
                 d = displacement(xs[a], xs[b], box, shift, self.periodic_y, self.sliding)
                 if d.norm_sqr() < r2max:
                     n = self.count[a]

@@ -106,3 +106,26 @@ def test_the_half_stencil_build_gives_the_full_stencils_rows(scene, steps):
     for i, (a, b) in enumerate(zip(half, full)):
         assert np.array_equal(a, b), f"row {i}: {a} against {b}"
         assert np.all(np.diff(a) > 0)
+
+
+def test_the_half_stencils_columns_are_the_documented_ones():
+    """forward_column (arithmetic, for a runtime column index) gives the own column from the
+    sphere's cell up by one, then FORWARD_COLUMNS, each from the cell below up by three; with
+    their mirror images and the own column they make the 3 x 3 columns around a cell once."""
+    from taichi_shear import backend
+    from taichi_shear.neighbors import FORWARD_COLUMNS, HALF_COLUMNS, forward_column
+
+    backend.init("cpu", "f64", 1)  # the suite's settings (a no-op when they are in force)
+    out = ti.field(ti.i32, (HALF_COLUMNS, 4))
+
+    @ti.kernel
+    def columns(cz: ti.i32):
+        for q in range(HALF_COLUMNS):
+            ox, oy, z0, nc = forward_column(q, cz)
+            out[q, 0], out[q, 1], out[q, 2], out[q, 3] = ox, oy, z0, nc
+
+    columns(5)
+    got = [tuple(int(v) for v in row) for row in out.to_numpy()]
+    assert got == [(0, 0, 5, 2)] + [(ox, oy, 4, 3) for ox, oy in FORWARD_COLUMNS]
+    both = set(FORWARD_COLUMNS) | {(-ox, -oy) for ox, oy in FORWARD_COLUMNS} | {(0, 0)}
+    assert len(both) == 9 == len(FORWARD_COLUMNS) * 2 + 1
