@@ -48,10 +48,10 @@ HALF_COLUMNS = 1 + len(FORWARD_COLUMNS)
 @ti.func
 def forward_column(q, cz):
     """Column q of a sphere's half stencil (cell z coordinate cz) as (x offset, y offset, first
-    z cell, cells along z): q = 0 its own column from its own cell up by one, q = 1..4
+    z cell, cells along z): q = 0 its own column's next cell, cz + 1, q = 1..4
     FORWARD_COLUMNS[q - 1] from cz - 1 up by three (written out: a runtime q cannot index a
     Python tuple)."""
-    ox, oy, z0, nc = 0, 0, cz, 2
+    ox, oy, z0, nc = 0, 0, cz + 1, 1
     if q >= 1:
         z0, nc = cz - 1, 3
         if q <= 3:
@@ -214,14 +214,15 @@ class NeighborList:
 
     @ti.func
     def scan_half(self, i, xs: ti.template(), box, shift):
-        """Sphere i's pairs in its half of the cells around it (build_rows_half): column 0 is
-        its own (its cell and the next along z), columns 1-4 the FORWARD_COLUMNS (three cells
-        along z each); a column's cells are one contiguous range of by_cell unless they wrap
-        along z.  One call of scan_pairs in runtime loops: each call site is compiled apart."""
+        """Sphere i's pairs in its half of the cells around it (build_rows_half): its own
+        cell's spheres of higher index, then column 0, its own column's next cell along z,
+        and columns 1-4, the FORWARD_COLUMNS (three cells along z each); a column's cells are
+        one contiguous range of by_cell unless they wrap along z.  Two calls of scan_pairs,
+        the columns' in runtime loops: each call site is compiled apart."""
         ci = self.cell_coords(xs[i])
         nz = self.dims[2]
         c0 = self.cell_index(ci[0], ci[1], ci[2])
-        own_lo, own_hi = self.cell_start[c0], self.cell_start[c0 + 1]
+        self.scan_pairs(i, self.cell_start[c0], self.cell_start[c0 + 1], True, xs, box, shift)
         for q in range(HALF_COLUMNS):
             ox, oy, z0, nc = forward_column(q, ci[2])
             cy = ci[1] + oy
@@ -237,19 +238,19 @@ class NeighborList:
                     if wraps:
                         c = base + self.wrap_cell(z0 + r, 2)
                         lo, hi = self.cell_start[c], self.cell_start[c + 1]
-                    self.scan_pairs(i, lo, hi, own_lo, own_hi, xs, box, shift)
+                    self.scan_pairs(i, lo, hi, False, xs, box, shift)
 
     @ti.func
-    def scan_pairs(self, i, lo, hi, own_lo, own_hi, xs: ti.template(), box, shift):
-        """The pairs of sphere i with the spheres by_cell[lo:hi] (those of i's own cell,
-        by_cell[own_lo:own_hi], only where of higher index) within r_list, each into the row
-        of its lower index where that sphere flows; the displacement is taken from the lower
-        index, as build_row does."""
+    def scan_pairs(self, i, lo, hi, higher_only: ti.template(), xs: ti.template(), box, shift):
+        """The pairs of sphere i with the spheres by_cell[lo:hi] (``higher_only``, i's own
+        cell: those of higher index) within r_list, each into the row of its lower index
+        where that sphere flows; the displacement is taken from the lower index, as
+        build_row does."""
         r2max = self.r_list * self.r_list
         for s in range(lo, hi):
             j = self.by_cell[s]
             a, b = ti.min(i, j), ti.max(i, j)
-            if a < self.n_flow and (j > i or s < own_lo or s >= own_hi):
+            if a < self.n_flow and ((j > i) if ti.static(higher_only) else True):
                 d = displacement(xs[a], xs[b], box, shift, self.periodic_y, self.sliding)
                 if d.norm_sqr() < r2max:
                     n = self.count[a]

@@ -109,8 +109,8 @@ def test_the_half_stencil_build_gives_the_full_stencils_rows(scene, steps):
 
 
 def test_the_half_stencils_columns_are_the_documented_ones():
-    """forward_column (arithmetic, for a runtime column index) gives the own column from the
-    sphere's cell up by one, then FORWARD_COLUMNS, each from the cell below up by three; with
+    """forward_column (arithmetic, for a runtime column index) gives the own column's next
+    cell along z, then FORWARD_COLUMNS, each from the cell below up by three; with
     their mirror images and the own column they make the 3 x 3 columns around a cell once."""
     from taichi_shear import backend
     from taichi_shear.neighbors import FORWARD_COLUMNS, HALF_COLUMNS, forward_column
@@ -126,6 +126,6 @@ def test_the_half_stencils_columns_are_the_documented_ones():
 
     columns(5)
     got = [tuple(int(v) for v in row) for row in out.to_numpy()]
-    assert got == [(0, 0, 5, 2)] + [(ox, oy, 4, 3) for ox, oy in FORWARD_COLUMNS]
+    assert got == [(0, 0, 6, 1)] + [(ox, oy, 4, 3) for ox, oy in FORWARD_COLUMNS]
     both = set(FORWARD_COLUMNS) | {(-ox, -oy) for ox, oy in FORWARD_COLUMNS} | {(0, 0)}
     assert len(both) == 9 == len(FORWARD_COLUMNS) * 2 + 1
