@@ -112,6 +112,9 @@ class DeviceSampler:
         self.next_row = reuse.field(ti.i32, ())  # the row the next sample fills
         self.next_row[None] = 0
         self.rows = 0  # rows filled since the last take (the host's count of next_row)
+        # the copy-out compiled now, at set-up (a launch with no rows), not at its first use
+        # in the run: there it took ~0.24 s of one launch interval (step 64,000 of a run)
+        self._copy_out(np.empty((1, SERIES_WIDTH)), np.empty((1, NFIELDS, self.ns)), 0)
 
     # ------------------------------------------------------------------ helpers
     @ti.func
