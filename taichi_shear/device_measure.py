@@ -165,7 +165,7 @@ class DeviceSampler:
         if ti.static(self.serial):
             ti.loop_config(serialize=True)  # a serial task runs on the launching thread
             for _ in range(1):
-                self.fill_row(slices)
+                self.fill_row(slices, False)
         else:
             row = self.next_row[None]
             step = self.eng.steps[None]
@@ -181,17 +181,26 @@ class DeviceSampler:
             self.next_row[None] = row + 1
 
     @ti.func
-    def fill_row(self, slices):
+    def fill_row(self, slices, hot_pairs: ti.template()):
         """The next row, on one thread (serial mode), from inside any serial task: this
-        sampler's own launch or the end of the engine's free-flight launch."""
+        sampler's own launch or the end of the engine's free-flight launch.  ``hot_pairs``
+        (the free flight's launch): the contacts from its hot pairs, the listed pairs that
+        touch at this step, in pair order, which is the rows' (i, j) order; so the same
+        contacts are summed in the same order as from every listed pair, at a fraction of the
+        distance checks (6,350 listed pairs, ~50 hot, in the paper's cell at skin 0.08)."""
         row = self.next_row[None]
         step = self.eng.steps[None]
         self._clear(row, slices)
         for i in range(self.n_flow):
             self._sphere_sums(i, row, step, slices)
         if slices:
-            for i in range(self.n_flow):
-                self._contacts_of(i)
+            if ti.static(hot_pairs):
+                for q in range(self.eng.ff_n[2]):
+                    p = self.eng.hot[q]
+                    self.add_contact(self.eng.nl.pair_i[p], self.eng.nl.pair_j[p])
+            else:
+                for i in range(self.n_flow):
+                    self._contacts_of(i)
         self._finish(row, slices)
         self.next_row[None] = row + 1
 

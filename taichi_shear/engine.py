@@ -258,7 +258,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
             self.ff_steps(nsteps, resume)
             if ti.static(sampler.active):
                 if sample != 0 and self.decision[None] == OK and self.steps[None] == s0 + nsteps:
-                    sampler.fill_row(sample == SAMPLE_PROFILE)  # one copy of the row code
+                    sampler.fill_row(sample == SAMPLE_PROFILE, True)  # one copy of the row code
 
     @ti.kernel
     def _restart_serial(self, close: ti.template()):
