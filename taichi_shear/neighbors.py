@@ -233,12 +233,12 @@ class NeighborList:
                 base = self.cell_index(cx, cy, 0)
                 wraps = z0 < 0 or z0 + nc > nz
                 for r in range(nc if wraps else 1):
-                    lo = self.cell_start[base + z0]
-                    hi = self.cell_start[base + z0 + nc]
+                    c_lo, c_hi = base + z0, base + z0 + nc  # read only when they do not wrap
                     if wraps:
-                        c = base + self.wrap_cell(z0 + r, 2)
-                        lo, hi = self.cell_start[c], self.cell_start[c + 1]
-                    self.scan_pairs(i, lo, hi, False, xs, box, shift)
+                        c_lo = base + self.wrap_cell(z0 + r, 2)
+                        c_hi = c_lo + 1
+                    self.scan_pairs(i, self.cell_start[c_lo], self.cell_start[c_hi], False, xs,
+                                    box, shift)
 
     @ti.func
     def scan_pairs(self, i, lo, hi, higher_only: ti.template(), xs: ti.template(), box, shift):

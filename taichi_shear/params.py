@@ -415,7 +415,11 @@ class Params:
         s = self.scene
         if s.kind == "shear":
             return min(s.lx, s.lz)
-        return (max(s.n, 1) * SPHERE_VOLUME / s.phi) ** (1 / 3)
+        return self._box_side()
+
+    def _box_side(self) -> float:
+        """The box scenes' side (d) for scene.n spheres at volume fraction scene.phi."""
+        return (self.scene.n * SPHERE_VOLUME / self.scene.phi) ** (1 / 3)
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> Params:
@@ -511,7 +515,7 @@ class Params:
         if s.n < 1:
             raise ParameterError(f"scene.n = 0 is outside the allowed range [1, ...] for a "
                                  f"{s.kind!r} scene")
-        side = (s.n * SPHERE_VOLUME / s.phi) ** (1 / 3)
+        side = self._box_side()
         if side < 3 * r_list:
             raise ParameterError(
                 f"scene.n = {s.n} at scene.phi = {s.phi:g} makes a box of side {side:.3g}, "
