@@ -23,13 +23,14 @@ import time
 
 from .benchcell import PAPER_N, REPEAT_LINE, cell_size, make_params  # noqa: F401  (the bench's cell)
 
-MEASURE_STEPS = 20_000
-"""Steps of each timed run of the measurements' cost (20 samples at the default intervals)."""
-MEASURE_PAIRS = 40
-"""Alternated pairs of runs, without and with the measurements, whose median paired overhead
-the bench reports: this VM's speed drifts in bursts of a second or more, so many short pairs
-(each pair's two runs side by side in time) give a steadier median than a few long runs (5 of
-100,000 steps gave -9.5 % to +7.4 % in one afternoon; 60 pairs of 20,000: 2.2-2.3 %)."""
+MEASURE_STEPS = 4_000
+"""Steps of each timed run of the measurements' cost (4 series rows, 2 of them with the slice
+fields, at the default intervals)."""
+MEASURE_PAIRS = 160
+"""Rounds of the measurements' cost (:func:`measurement_cost`), each a pair of runs with and
+without the device's measurements and a pair through NumPy snapshots: this VM's speed drifts
+in bursts, so many short pairs (each pair's two runs side by side in time, on the same
+trajectory) give a steadier median than a few long runs."""
 LAMMPS_LINE = re.compile(r"LAMMPS (\d+) rank\(s\): (\d+) steps in ([\d.]+) s = (\d+) steps/s")
 
 
@@ -198,34 +199,78 @@ def default_measurements(sim, device: bool = True):
                         history_every=d.history_window * d.profile_every, device=device)
 
 
-def measurement_cost(sim, steps: int, repeats: int) -> dict:
-    """Median steps/s without measurements, with the default Measurements on the device (the
-    default) and with them through NumPy snapshots, ``repeats`` rounds of runs of ``steps``
-    alternated after one untimed run of each and a copy-out of the device's rows (their
-    compiles out of the figures).  Returns {"without", "device", "numpy", "overhead",
-    "observers_share", "sample_s"}: "overhead" per set, the median and quartiles of the
-    paired overheads (a round's rate without over its rate with, minus 1); ``sample_s`` the
-    device sampler's own launches' time per profile interval (s): its series rows and one
-    slice row, called directly on the current state, the copy-out to the host amortised over a
-    buffer (the free flight fills its rows in its own launch instead)."""
+def measurement_cost(sim, steps: int, rounds: int) -> dict:
+    """The default measurements' cost, timed on one trajectory run twice: ``sim`` and a twin
+    Simulation of the same parameters, both restored from sim's state, step in lockstep
+    through ``rounds`` rounds of two runs of ``steps`` each.  In a round's first run one of
+    the two carries the default Measurements on the device and the other none; in its second
+    run one carries them through NumPy snapshots and the other none; the two swap roles each
+    round, and which of a pair runs first alternates.  The measurements only read the state,
+    so the paired runs do the same work step for step (the same list builds, the same
+    contacts): their ratio is the measurements' cost, free of the trajectory's own variation
+    (the free flight's work per 1000 steps varies by ~10 % along a run).  Two rounds first,
+    untimed, compile what each copy uses in each role.
+
+    Returns {"without", "device", "numpy" (median steps/s), "overhead" (per set: the median
+    and quartiles of the paired overheads, a pair's time with over its time without, minus
+    1), "total_overhead" (per set: the summed times with over without, minus 1: the
+    copy-outs of full buffers, every 64 rows, counted at their share), "observers_share"
+    (per set: the share of its wall time spent in its observers), "identical" (whether the
+    two copies ended with the same positions and velocities, bit for bit), "sample_s"
+    (:func:`sampler_time`)}."""
+    import numpy as np
+
     from .observers import Measurements
     from .params import RunParams
+    from .simulation import Simulation
 
-    d = RunParams()
     user = list(sim.observers)
     bare = [o for o in user if not isinstance(o[1], Measurements)]
-    sets, meas = {"without": bare}, {}
-    for label, device in (("device", True), ("numpy", False)):
-        sim.observers = list(bare)
-        meas[label] = default_measurements(sim, device)
-        sets[label] = list(sim.observers)
-    for obs in sets.values():  # compiles (the sampler's kernel, its copy-out) out of the runs
-        sim.observers = obs
-        sim.run(d.profile_every)
-    meas["device"].sync()
-    out = _interleaved_rates(sim, sets, steps, repeats)
-    meas["device"].sync()  # its rows copied out before the timing below refills its buffer
-    out["sample_s"] = sampler_time(meas["device"].dev, d.profile_every // d.series_every)
+    twin = Simulation(sim.params)
+    s = sim.snapshot()
+    copies = (sim, twin)
+    for c in copies:  # both from the same state, the same sphere order, a fresh list
+        c.restore(s.x, s.v, s.acc, s.step, s.wall_sums, s.wall_steps, sim.engine.order)
+    sets = []  # per copy: {label: observers}
+    for c in copies:
+        c.observers = list(bare)
+        obs = {"without": list(bare)}
+        for label, device in (("device", True), ("numpy", False)):
+            c.observers = list(bare)
+            default_measurements(c, device)
+            obs[label] = list(c.observers)
+        sets.append(obs)
+    times = {label: {"with": [], "without": []} for label in ("device", "numpy")}
+    share = {label: [0.0, 0.0] for label in ("without", "device", "numpy")}
+    for k in range(rounds + 2):  # rounds 0 and 1 untimed: each copy's compiles, in each role
+        with_, without = copies if k % 2 == 0 else copies[::-1]
+        for label in times:
+            runs = [(with_, label, "with"), (without, "without", "without")]
+            for c, lab, key in (runs if (k // 2) % 2 == 0 else runs[::-1]):
+                c.observers = sets[copies.index(c)][lab]
+                o0, t0 = c.timings["observers_s"], time.perf_counter()
+                c.run(steps)
+                wall = time.perf_counter() - t0
+                if k >= 2:
+                    times[label][key].append(wall)
+                    share[lab][0] += c.timings["observers_s"] - o0
+                    share[lab][1] += wall
+    end = [c.snapshot() for c in copies]
+    every = times["device"]["without"] + times["numpy"]["without"]
+    out = {"without": steps / statistics.median(every)}
+    out.update({label: steps / statistics.median(t["with"]) for label, t in times.items()})
+    out["overhead"] = {label: _quartiles([a / b - 1 for a, b in zip(t["with"], t["without"])])
+                       for label, t in times.items()}
+    out["total_overhead"] = {label: sum(t["with"]) / sum(t["without"]) - 1
+                             for label, t in times.items()}
+    out["observers_share"] = {label: o / w for label, (o, w) in share.items()}
+    out["identical"] = bool(np.array_equal(end[0].x, end[1].x)
+                            and np.array_equal(end[0].v, end[1].v))
+    dev = sets[0]["device"][-1][1]
+    dev.sync()  # its rows copied out before the timing below refills its buffer
+    sim.observers = sets[0]["device"]
+    d = RunParams()
+    out["sample_s"] = sampler_time(dev.dev, d.profile_every // d.series_every)
     sim.observers = user
     return out
 
@@ -580,13 +625,17 @@ def main(argv: list[str] | None = None) -> int:
         mc = measurement_cost(sim, MEASURE_STEPS, MEASURE_PAIRS)
         d = RunParams()
         oh = {k: ", ".join(f"{100 * x:.1f}" for x in v) for k, v in mc["overhead"].items()}
+        tot = mc["total_overhead"]
         print(f"measurements at the default intervals (series every {d.series_every}, profiles "
               f"every {d.profile_every} steps, history rows of {d.history_window}), "
-              f"{args.threads} thread(s), {MEASURE_PAIRS} alternated rounds of {MEASURE_STEPS:,} "
-              f"steps: without {mc['without']:,.0f} steps/s; on the device {mc['device']:,.0f}, "
-              f"overhead {oh['device']} %; through NumPy snapshots {mc['numpy']:,.0f}, overhead "
-              f"{oh['numpy']} % (medians; overheads: median, quartiles of the rounds' paired "
-              f"ratios)")
+              f"{args.threads} thread(s), {MEASURE_PAIRS} rounds of {MEASURE_STEPS:,} steps, "
+              f"two copies of the run in lockstep (one measured, one not, alternated): "
+              f"without {mc['without']:,.0f} steps/s; on the device {mc['device']:,.0f}, "
+              f"overhead {oh['device']} % (summed times {100 * tot['device']:.1f} %); through "
+              f"NumPy snapshots {mc['numpy']:,.0f}, overhead {oh['numpy']} % (summed "
+              f"{100 * tot['numpy']:.1f} %) (medians; overheads: median, quartiles of the "
+              f"paired ratios); the two copies ended "
+              f"{'bit-identical' if mc['identical'] else 'DIFFERENT (the measurements wrote the state?)'}")
         per_interval = d.profile_every / mc["without"]
         sh = mc["observers_share"]
         print(f"time in the observers during those runs: on the device {100 * sh['device']:.1f} %, "

@@ -99,8 +99,8 @@ class DeviceSampler:
         self.t_sq = reuse.field(f64, nt)
         self.w = reuse.field(f64, ns)
         self.wv = reuse.vector(3, f64, ns)
-        self.wvv = reuse.matrix(3, 3, f64, ns)
-        self.con = reuse.matrix(3, 3, f64, ns)
+        self.wvv = reuse.vector(3, f64, ns)  # sum w v.v, sum w v_y^2, sum w v_x v_y
+        self.con = reuse.vector(2, f64, ns)  # the contact stress sums' yy and xy
         # trapping: the step each sphere got trapped (-1: free), at which wall (1, 2); the
         # finished trappings' count and summed length (steps)
         self.trap_since = reuse.field(ti.i64, n)
@@ -207,7 +207,6 @@ class DeviceSampler:
     @ti.func
     def _clear(self, row, slices):
         """Zero the scratch sums (the slabs' if ``slices``) and the row's trapped counts."""
-        zero = ti.Matrix.zero(ti.f64, 3, 3)
         for k in range(TEMPERATURE_SLICES):
             self.t_count[k] = 0.0
             self.t_mom[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
@@ -218,8 +217,8 @@ class DeviceSampler:
             for k in range(self.ns):
                 self.w[k] = 0.0
                 self.wv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
-                self.wvv[k] = zero
-                self.con[k] = zero
+                self.wvv[k] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+                self.con[k] = ti.Vector([0.0, 0.0], dt=ti.f64)
 
     @ti.func
     def _sphere_sums(self, i, row, step, slices):
@@ -236,7 +235,7 @@ class DeviceSampler:
         if slices:
             k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
             below = self.cap_below(x[1], k0)
-            vv = v.outer_product(v)
+            vv = ti.Vector([v.dot(v), v[1] * v[1], v[0] * v[1]], dt=ti.f64)
             for kk in range(k0, k1 + 1):
                 up = self.cap_below(x[1], kk + 1)
                 w = up - below  # the sphere's volume in slab kk
@@ -301,7 +300,7 @@ class DeviceSampler:
                                                     self.eng.x[i], self.eng.x[j]), ti.f64)
             gamma = self.gamma[0] if j < self.n_flow else self.gamma[1]
             f = (self.kn * (1.0 - r) - gamma * dv.dot(nij)) * nij
-            rf = d.outer_product(f)
+            rf = ti.Vector([d[1] * f[1], d[0] * f[1]], dt=ti.f64)  # (r f)_yy, (r f)_xy
             yj = yi - d[1]
             lo, hi = ti.min(yi, yj), ti.max(yi, yj)
             length = hi - lo
@@ -321,16 +320,18 @@ class DeviceSampler:
         """Slice k's fields into profile row ``row`` (PROFILE_FIELDS order; T is 0 where the slice
         holds no sphere volume: the observer makes it NaN)."""
         w = self.w[k]
-        fluct = ti.Matrix.zero(ti.f64, 3, 3)  # sum w (v - u)(v - u)^T = sum w v v^T - W u u^T
+        # sum w (v - u)(v - u)^T = sum w v v^T - W u u^T: its trace, yy and xy
+        fluct = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
         u, t = 0.0, 0.0
         if w > 0.0:
-            fluct = self.wvv[k] - self.wv[k].outer_product(self.wv[k]) / w
-            u = self.wv[k][0] / w
-            t = fluct.trace() / (3.0 * w)
+            m = self.wv[k]
+            fluct = self.wvv[k] - ti.Vector([m.dot(m), m[1] * m[1], m[0] * m[1]], dt=ti.f64) / w
+            u = m[0] / w
+            t = fluct[0] / (3.0 * w)
         kin = fluct * (self.density / self.slab)
         con = self.con[k] / self.slab
-        vals = ti.Vector([w / self.slab, u, t, kin[1, 1] + con[1, 1], -(kin[0, 1] + con[0, 1]),
-                          kin[1, 1], con[1, 1], -kin[0, 1], -con[0, 1]], dt=ti.f64)
+        vals = ti.Vector([w / self.slab, u, t, kin[1] + con[0], -(kin[2] + con[1]),
+                          kin[1], con[0], -kin[2], -con[1]], dt=ti.f64)
         for f in ti.static(range(NFIELDS)):
             self.profile[row, f, k] = vals[f]
 

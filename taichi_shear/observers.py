@@ -34,6 +34,9 @@ HISTORY_SCALARS = ("step", "time", "samples", "slip_bottom", "slip_top", "nu_cor
 """Per history row: the window's end (step, time), its profile samples, the slips of its mean u
 profile and its core volume fraction (:func:`core_volume_fraction`)."""
 
+_NU, _T = PROFILE_FIELDS.index("nu"), PROFILE_FIELDS.index("T")
+"""Rows of a profile sample's (fields, nslices) array: the volume fraction and temperature."""
+
 CORE_SHARE = 0.25
 """Share of the slices, the densest, whose mean volume fraction is the core's: a quarter of the
 gap (4.5 d of H = 18) is about the paper's dense core at low e, and wherever the core sits (or
@@ -222,10 +225,11 @@ class Measurements:
                             series[:, ROW_STEPS].astype(np.int64) - np.asarray(steps0),
                             series[:, ROW_TRAP_BOTTOM].astype(np.int64),
                             series[:, ROW_TRAP_TOP].astype(np.int64))
-        for r in np.flatnonzero(np.logical_or(profile, history)):
-            vals = dict(zip(PROFILE_FIELDS, profiles[r]))
-            vals["T"] = np.where(vals["nu"] > 0, vals["T"], np.nan)
-            self._record_slices(step[r], time[r], vals, profile[r], history[r])
+        rows = np.flatnonzero(np.logical_or(profile, history))
+        vals = profiles[rows]  # (rows, fields, nslices)
+        vals[:, _T] = np.where(vals[:, _NU] > 0, vals[:, _T], np.nan)
+        for r, row in zip(rows, vals):
+            self._record_slice_array(step[r], time[r], row, profile[r], history[r])
 
     def sample(self, snap: Snapshot) -> None:
         """Take one sample from a snapshot (of a live run or a saved one): the time series
@@ -266,11 +270,18 @@ class Measurements:
 
     def _record_slices(self, step: int, time: float, vals: dict, profile: bool,
                        history: bool) -> None:
-        """Append one sample's slice fields ``vals`` to the profile samples (``profile``) and
-        the history window (``history``)."""
+        """Append one sample's slice fields ``vals`` (by PROFILE_FIELDS name) to the profile
+        samples (``profile``) and the history window (``history``)."""
+        self._record_slice_array(step, time, np.array([vals[k] for k in PROFILE_FIELDS]),
+                                 profile, history)
+
+    def _record_slice_array(self, step: int, time: float, vals: np.ndarray, profile: bool,
+                            history: bool) -> None:
+        """:meth:`_record_slices` of the fields as one (fields, nslices) array, in
+        PROFILE_FIELDS order (the device's rows come so)."""
         if profile:
-            for k in PROFILE_FIELDS:
-                self._profiles[k].append(vals[k])
+            for k, row in zip(PROFILE_FIELDS, vals):
+                self._profiles[k].append(row)
             self._profile_steps.append(step)
         if history:
             self._add_to_history(vals, step, time)
@@ -299,9 +310,10 @@ class Measurements:
                 "s_kinetic": -sf.stress_kinetic[:, 0, 1], "s_contact": -sf.stress_contact[:, 0, 1]}
         return vals
 
-    def _add_to_history(self, vals: dict, step: int, time: float) -> None:
-        """Add a sample to this window's sums; at a window's end, append the window's mean."""
-        self.window_sum += np.array([vals[k] for k in PROFILE_FIELDS])
+    def _add_to_history(self, vals: np.ndarray, step: int, time: float) -> None:
+        """Add a sample's fields (fields, nslices) to this window's sums; at a window's end,
+        append the window's mean."""
+        self.window_sum += vals
         self.window_count += 1
         if step % self.history_every:
             return
