@@ -79,6 +79,7 @@ class DeviceSampler:
         self.n_flow = engine.n_flow
         self.serial = engine.mode == "serial"
         self.h, self.ns, self.dh = float(h), int(nslices), float(h) / nslices
+        self.inv_dh = 1.0 / self.dh  # (a product, not a division, in the kernels)
         self.slab = lx * lz * self.dh
         self.trap_depth = float(trap_depth)
         self.kn = float(kn)
@@ -131,8 +132,8 @@ class DeviceSampler:
     @ti.func
     def slab_range(self, lo, hi):
         """First and last profile slice that [lo, hi] can reach (empty when k0 > k1)."""
-        k0 = ti.max(ti.cast(ti.floor(lo / self.dh), ti.i32), 0)
-        k1 = ti.min(ti.cast(ti.floor(hi / self.dh), ti.i32), self.ns - 1)
+        k0 = ti.max(ti.cast(ti.floor(lo * self.inv_dh), ti.i32), 0)
+        k1 = ti.min(ti.cast(ti.floor(hi * self.inv_dh), ti.i32), self.ns - 1)
         return k0, k1
 
     @ti.func
@@ -223,9 +224,9 @@ class DeviceSampler:
     @ti.func
     def _sphere_sums(self, i, row, step, slices):
         """Sphere i into its temperature slice's count, momentum and sum of v.v, its trapping,
-        and (``slices``) its volume w, w v and w v v^T into the profile slabs it overlaps.
-        The fluctuations' sums follow from these as sum (v - m)^2 = sum v^2 - n m^2 (module
-        doc: the rounding this costs)."""
+        and (``slices``) its volume w, w v and w v v^T's trace, yy and xy into the profile
+        slabs it overlaps.  The fluctuations' sums follow from these as sum (v - m)^2 = sum v^2
+        - n m^2 (module doc: the rounding this costs)."""
         x, v = self.sphere(i)
         k = self.t_slice(x[1])
         self.t_count[k] += 1.0
@@ -233,16 +234,24 @@ class DeviceSampler:
         self.t_sq[k] += v.dot(v)
         self.track_trapping(i, self.trap_status(x[1]), step, row)
         if slices:
-            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
-            below = self.cap_below(x[1], k0)
             vv = ti.Vector([v.dot(v), v[1] * v[1], v[0] * v[1]], dt=ti.f64)
+            k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
+            below = 0.0  # the sphere's volume below slab kk's lower face
+            if k0 == 0:  # that face may cut the sphere only at y = 0
+                below = self.cap_below(x[1], 0)
             for kk in range(k0, k1 + 1):
-                up = self.cap_below(x[1], kk + 1)
-                w = up - below  # the sphere's volume in slab kk
+                up = SPHERE_VOLUME  # below the upper face, which may cut it only inside
+                if kk < k1 or kk == self.ns - 1:  # (or at y = H)
+                    up = self.cap_below(x[1], kk + 1)
+                self.add_slab(kk, up - below, v, vv)
                 below = up
-                self.w[kk] += w
-                self.wv[kk] += w * v
-                self.wvv[kk] += w * vv
+
+    @ti.func
+    def add_slab(self, k, w, v, vv):
+        """A sphere's volume w in slab k (d^3), of velocity v and v.v, v_y^2, v_x v_y vv."""
+        self.w[k] += w
+        self.wv[k] += w * v
+        self.wvv[k] += w * vv
 
     @ti.func
     def _contacts_of(self, i):
