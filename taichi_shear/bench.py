@@ -214,7 +214,7 @@ def measurement_cost(sim, steps: int, rounds: int) -> dict:
     Returns {"without", "device", "numpy" (median steps/s), "overhead" (per set: the median
     and quartiles of the paired overheads, a pair's time with over its time without, minus
     1), "total_overhead" (per set: the summed times with over without, minus 1: the
-    copy-outs of full buffers, every 64 rows, counted at their share), "observers_share"
+    copy-outs of full buffers (every DEFAULT_CAPACITY rows) counted at their share), "observers_share"
     (per set: the share of its wall time spent in its observers), "identical" (whether the
     two copies ended with the same positions and velocities, bit for bit), "sample_s"
     (:func:`sampler_time`)}."""

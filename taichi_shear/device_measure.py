@@ -47,7 +47,7 @@ counter, the trapped counts at the bottom and the top wall."""
 NFIELDS = len(PROFILE_FIELDS)
 """Fields of a profile row (a slice's PROFILE_FIELDS)."""
 
-DEFAULT_CAPACITY = 64
+DEFAULT_CAPACITY = 256
 """Rows a buffer holds before the observer copies them out (a few hundred kB at 20 slices)."""
 
 
