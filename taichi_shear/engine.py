@@ -246,19 +246,24 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
 
     @ti.kernel
     def _advance_lazy(self, nsteps: ti.i32, resume: ti.i32, sample: ti.i32,
-                      sampler: ti.template()):
-        """nsteps whole steps of the lazy schedule (freeflight.py), one thread, from the last
-        launch's lazy state where ``resume`` (FreeFlight.ff_steps); then, if the
-        launch completed them and ``sample`` asks (SAMPLE_SERIES, SAMPLE_PROFILE), a row of
-        ``sampler``'s buffers (a DeviceSampler of this engine, or NO_SAMPLER: compiled
-        without) while the spheres are still in cache, at no launch of its own."""
+                      sampler: ti.template()) -> (ti.i64, ti.i32):
+        """The state backed up (keep_good's copy), then nsteps whole steps of the lazy
+        schedule (freeflight.py), one thread, from the last launch's lazy state where
+        ``resume`` (FreeFlight.ff_steps); then, if the launch completed them and ``sample``
+        asks (SAMPLE_SERIES, SAMPLE_PROFILE), a row of ``sampler``'s buffers (a DeviceSampler
+        of this engine, or NO_SAMPLER: compiled without) while the spheres are still in cache,
+        at no launch of its own.  Returns (steps done, status): no field reads on the host
+        (~6 us each) and no launch of keep_good's own (~30 us), per launch of ~2.5 ms."""
         ti.loop_config(serialize=True)
         for _ in range(1):
+            self.keep_serial()
+            self.decision[None] = self.status[None]
             s0 = self.steps[None]
             self.ff_steps(nsteps, resume)
             if ti.static(sampler.active):
                 if sample != 0 and self.decision[None] == OK and self.steps[None] == s0 + nsteps:
                     sampler.fill_row(sample == SAMPLE_PROFILE, True)  # one copy of the row code
+        return self.steps[None] - self.steps_good[None], self.status[None]
 
     @ti.kernel
     def _restart_serial(self, close: ti.template()):
@@ -384,33 +389,44 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
             self._rebuild_parallel()
 
     def advance(self, nsteps: int, sample: int = 0, sampler=None) -> int:
-        """Run up to nsteps steps; stops early when a guard fires (see ``status``). Returns the
-        number of steps completed.  The lazy schedule only: ``sampler`` (a DeviceSampler of
-        this engine) fills a row at the launch's end if ``sample`` (SAMPLE_SERIES or
-        SAMPLE_PROFILE) and the steps completed with no guard fired (``status`` OK); pass
-        the same sampler for every launch of a run (each sampler compiles its own variant
-        of the kernel, the first time it is passed; None: the variant without).  nsteps 0
-        compiles the kernel."""
+        """Back up the state (keep_good: what a run that fails goes back to), then run up to
+        nsteps steps; stops early when a guard fires (see ``status``; its code after the
+        launch is ``launch_status``). Returns the number of steps completed.  The lazy
+        schedule only: ``sampler`` (a DeviceSampler of this engine) fills a row at the
+        launch's end if ``sample`` (SAMPLE_SERIES or SAMPLE_PROFILE) and the steps completed
+        with no guard fired (``status`` OK); pass the same sampler for every launch of a run
+        (each sampler compiles its own variant of the kernel, the first time it is passed;
+        None: the variant without).  nsteps 0 compiles the kernel."""
         if nsteps <= 0:
             if self.mode == "serial":
                 self._step_kernel(0, 0, sampler)  # compiles the kernel
             return 0
+        if self.mode == "serial" and self.lazy:
+            done, self.launch_status = self._step_kernel(nsteps, sample, sampler)
+            return done
+        self.keep_good()
         if self.mode == "serial":
             before = int(self.steps[None])
             self.decision[None] = self.status[None]
             self._step_kernel(nsteps, sample, sampler)
-            return int(self.steps[None]) - before
-        return self._advance_parallel(nsteps)
+            done = int(self.steps[None]) - before
+        else:
+            done = self._advance_parallel(nsteps)
+        self.launch_status = self.status_code()
+        return done
 
-    def _step_kernel(self, nsteps: int, sample: int, sampler) -> None:
-        """The serial mode's launch: the lazy schedule's (with its sampler) or the team's."""
+    def _step_kernel(self, nsteps: int, sample: int, sampler):
+        """The serial mode's launch: the lazy schedule's (with its sampler; it returns (steps
+        done, status)) or the team's."""
         if self.lazy:
             resume = int(self._ff_resumable)
             self._ff_resumable = False  # until the launch has returned
-            self._advance_lazy(nsteps, resume, sample, NO_SAMPLER if sampler is None else sampler)
+            out = self._advance_lazy(nsteps, resume, sample,
+                                     NO_SAMPLER if sampler is None else sampler)
             self._ff_resumable = True
-        else:
-            self._advance_serial(nsteps)
+            return out
+        self._advance_serial(nsteps)
+        return None
 
     def finish_interrupted_step(self) -> None:
         """Complete a step whose list build overflowed (after the driver reallocated): rebuild,

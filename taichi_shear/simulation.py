@@ -316,16 +316,15 @@ class Simulation:
         while step < target:
             sampler = filler.launch_sampler(self) if filler is not None else None
             self._sort_if_due(step)
-            self.engine.keep_good()
             chunk = min(self.params.run.steps_per_launch, target - step,
                         self._steps_to_trigger(step), self._steps_to_sort(step))
             sample = filler.launch_sample(step + chunk) if sampler is not None else 0
             t0 = time.perf_counter()
-            done = self.engine.advance(chunk, sample, sampler)
+            done = self.engine.advance(chunk, sample, sampler)  # it backs the state up first
             launch_s = time.perf_counter() - t0
             self.timings["run_s"] += launch_s
             self.timings["steps"] += done
-            code = self.engine.status_code()
+            code = self.engine.launch_status
             if sample and code == E.OK and done == chunk:
                 filler.filled(step + done)
             if code == E.OVERFLOW:

@@ -76,6 +76,7 @@ class EngineState:
         self.wall_force = reuse.vector(3, ti.f64, 2)
         self.wall_good = reuse.vector(3, ti.f64, 2)  # wall_force at the last keep_good
         self.wall_steps0 = 0
+        self.launch_status = OK  # the status after the last Engine.advance (host copy)
         self.wall_of = reuse.field(ti.i32, max(1, scene.n_wall))
         if scene.n_wall:
             self.wall_of.from_numpy(np.asarray(scene.wall_id, dtype=np.int32))
@@ -122,13 +123,31 @@ class EngineState:
     @ti.kernel
     def keep_good(self):
         """Copy the current state into the backup fields, on the device (no transfer to NumPy);
-        serialized in serial mode, where a parallel loop's launch would cost more than the copy."""
+        serialized in serial mode, where a parallel loop's launch would cost more than the copy.
+        (The free flight's launch makes this copy itself, at its start: keep_serial.)"""
         ti.loop_config(serialize=self.mode == "serial")
         for i in range(self.n_all):
-            self.x_good[i] = self.x[i]
-            self.v_good[i] = self.v[i]
-            if i < self.n_flow:
-                self.acc_good[i] = self.acc[i]
+            self.keep_sphere(i)
+        self.keep_sums()
+
+    @ti.func
+    def keep_serial(self):
+        """keep_good's copy inside a serial task (the free flight's launch)."""
+        for i in range(self.n_all):
+            self.keep_sphere(i)
+        self.keep_sums()
+
+    @ti.func
+    def keep_sphere(self, i):
+        """Sphere i's state into the backup fields."""
+        self.x_good[i] = self.x[i]
+        self.v_good[i] = self.v[i]
+        if i < self.n_flow:
+            self.acc_good[i] = self.acc[i]
+
+    @ti.func
+    def keep_sums(self):
+        """The step counter and the walls' sums into the backup fields."""
         self.steps_good[None] = self.steps[None]
         for w in ti.static(range(2)):
             self.wall_good[w] = self.wall_force[w]
