@@ -236,19 +236,24 @@ class DeviceSampler:
         if slices:
             vv = ti.Vector([v.dot(v), v[1] * v[1], v[0] * v[1]], dt=ti.f64)
             k0, k1 = self.slab_range(x[1] - RADIUS, x[1] + RADIUS)
-            below = 0.0  # the sphere's volume below slab kk's lower face
-            if k0 == 0:  # that face may cut the sphere only at y = 0
+            # the sphere's volume below slab kk's lower face, then below its upper face: a
+            # face cuts the sphere only between its first and last slab, or at y = 0 (slab 0
+            # first, the sphere reaching below it) and y = H (slab ns - 1 last); a face below
+            # the sphere has 0 of its volume below it, one above all of it
+            below = 0.0
+            if k0 == 0:
                 below = self.cap_below(x[1], 0)
             for kk in range(k0, k1 + 1):
-                up = SPHERE_VOLUME  # below the upper face, which may cut it only inside
-                if kk < k1 or kk == self.ns - 1:  # (or at y = H)
+                up = SPHERE_VOLUME
+                if kk < k1 or kk == self.ns - 1:
                     up = self.cap_below(x[1], kk + 1)
                 self.add_slab(kk, up - below, v, vv)
                 below = up
 
     @ti.func
     def add_slab(self, k, w, v, vv):
-        """A sphere's volume w in slab k (d^3), of velocity v and v.v, v_y^2, v_x v_y vv."""
+        """A sphere's volume w (d^3) in slab k, with its velocity v (V) and vv = (v.v, v_y^2,
+        v_x v_y) (V^2)."""
         self.w[k] += w
         self.wv[k] += w * v
         self.wvv[k] += w * vv

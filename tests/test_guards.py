@@ -53,6 +53,26 @@ def test_sphere_leaving_the_cell_stops(tmp_path):
     expect_stop(sim, "left the cell", 5)
 
 
+@pytest.mark.parametrize("free_flight", [True, False])
+def test_the_last_good_state_is_where_the_failed_launch_began(tmp_path, free_flight):
+    """The backup a failed run saves is the state its last launch started from: the free
+    flight's launch makes that copy itself (Engine._advance_lazy), the step-by-step schedule
+    before its launch.  Three launches run first, so a backup made only at set-up (step 0)
+    would be caught."""
+    sim = shear_sim(tmp_path, free_flight=free_flight)
+    assert sim.engine.lazy == free_flight
+    sim.run(2500)
+    x, v = sim.engine.positions(), sim.engine.velocities()
+    x[5, 1] = sim.scene.y_hi + 0.01  # beyond the top flat wall
+    sim.engine.load(x, v)
+    x, v = sim.engine.positions(), sim.engine.velocities()  # as loaded (the free flight's grid)
+    err = expect_stop(sim, "left the cell", 5)
+    state, _ = read_state(err.saved)
+    assert int(state["step"]) == 2500
+    np.testing.assert_array_equal(state["x"], x)
+    np.testing.assert_array_equal(state["v"], v)
+
+
 def test_fast_sphere_outrunning_the_skin_stops(tmp_path):
     sim = box_sim(tmp_path)
     x, v = sim.engine.positions(), sim.engine.velocities()
