@@ -216,8 +216,9 @@ def measurement_cost(sim, steps: int, rounds: int) -> dict:
     1), "total_overhead" (per set: the summed times with over without, minus 1: the
     copy-outs of full buffers (every DEFAULT_CAPACITY rows) counted at their share), "observers_share"
     (per set: the share of its wall time spent in its observers), "identical" (whether the
-    two copies ended with the same positions and velocities, bit for bit), "sample_s"
-    (:func:`sampler_time`)}."""
+    two copies ended with the same positions and velocities, bit for bit), "teams" (the
+    copies' threads at the start and at the end: a team that went on with one thread,
+    run.team_watch, makes the pairs unlike), "sample_s" (:func:`sampler_time`)}."""
     import numpy as np
 
     from .observers import Measurements
@@ -231,6 +232,7 @@ def measurement_cost(sim, steps: int, rounds: int) -> dict:
     copies = (sim, twin)
     for c in copies:  # both from the same state, the same sphere order, a fresh list
         c.restore(s.x, s.v, s.acc, s.step, s.wall_sums, s.wall_steps, sim.engine.order)
+    teams = [c.team for c in copies]  # threads at the start (sim's may have gone on with one)
     sets = []  # per copy: {label: observers}
     for c in copies:
         c.observers = list(bare)
@@ -256,6 +258,8 @@ def measurement_cost(sim, steps: int, rounds: int) -> dict:
                     share[lab][0] += c.timings["observers_s"] - o0
                     share[lab][1] += wall
     end = [c.snapshot() for c in copies]
+    # a team that went on with one thread (run.team_watch): the pairs compared unlike runs
+    teams += [c.team for c in copies]
     every = times["device"]["without"] + times["numpy"]["without"]
     out = {"without": steps / statistics.median(every)}
     out.update({label: steps / statistics.median(t["with"]) for label, t in times.items()})
@@ -266,6 +270,7 @@ def measurement_cost(sim, steps: int, rounds: int) -> dict:
     out["observers_share"] = {label: o / w for label, (o, w) in share.items()}
     out["identical"] = bool(np.array_equal(end[0].x, end[1].x)
                             and np.array_equal(end[0].v, end[1].v))
+    out["teams"] = teams
     dev = sets[0]["device"][-1][1]
     dev.sync()  # its rows copied out before the timing below refills its buffer
     sim.observers = sets[0]["device"]
@@ -636,6 +641,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * tot['numpy']:.1f} %) (medians; overheads: median, quartiles of the "
               f"paired ratios); the two copies ended "
               f"{'bit-identical' if mc['identical'] else 'DIFFERENT (the measurements wrote the state?)'}")
+        if len(set(mc["teams"])) > 1:
+            print(f"NOTE: the copies did not keep one thread count (threads at the start "
+                  f"{mc['teams'][0]} and {mc['teams'][1]}, at the end {mc['teams'][2]} and "
+                  f"{mc['teams'][3]}: run.team_watch went on with one thread): the pairs "
+                  f"compared unlike runs, so these overheads do not measure the measurements")
         per_interval = d.profile_every / mc["without"]
         sh = mc["observers_share"]
         print(f"time in the observers during those runs: on the device {100 * sh['device']:.1f} %, "
