@@ -256,7 +256,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         (~6 us each) and no launch of keep_good's own (~30 us), per launch of ~2.5 ms."""
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.keep_serial()
+            self.keep_state()
             self.decision[None] = self.status[None]
             s0 = self.steps[None]
             self.ff_steps(nsteps, resume)

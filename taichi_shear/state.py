@@ -124,15 +124,14 @@ class EngineState:
     def keep_good(self):
         """Copy the current state into the backup fields, on the device (no transfer to NumPy);
         serialized in serial mode, where a parallel loop's launch would cost more than the copy.
-        (The free flight's launch makes this copy itself, at its start: keep_serial.)"""
-        ti.loop_config(serialize=self.mode == "serial")
-        for i in range(self.n_all):
-            self.keep_sphere(i)
-        self.keep_sums()
+        (The free flight's launch makes this copy itself, at its start.)"""
+        ti.loop_config(serialize=self.mode == "serial")  # (it applies to keep_state's loop)
+        self.keep_state()
 
     @ti.func
-    def keep_serial(self):
-        """keep_good's copy inside a serial task (the free flight's launch)."""
+    def keep_state(self):
+        """keep_good's copy: at a kernel's top level a loop of its own (parallel unless
+        serialized), inside a serial task (the free flight's launch) part of that task."""
         for i in range(self.n_all):
             self.keep_sphere(i)
         self.keep_sums()
