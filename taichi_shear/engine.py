@@ -256,13 +256,16 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         (~6 us each) and no launch of keep_good's own (~30 us), per launch of ~2.5 ms."""
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.keep_state()
+            self.keep_state()  # steps_good: the launch's first step
             self.decision[None] = self.status[None]
-            s0 = self.steps[None]
             self.ff_steps(nsteps, resume)
-            if ti.static(sampler.active):
-                if sample != 0 and self.decision[None] == OK and self.steps[None] == s0 + nsteps:
-                    sampler.fill_row(sample == SAMPLE_PROFILE, True)  # one copy of the row code
+        # the row at the kernel's top level, not in the loop: a serial task of its own (run on
+        # the launching thread, no hand-off), so the stepping loop compiles as in the variant
+        # without a sampler; inside the loop its code made every step ~1.3 % slower, filled or not
+        if ti.static(sampler.active):
+            done = self.steps[None] - self.steps_good[None]
+            if sample != 0 and self.decision[None] == OK and done == nsteps:
+                sampler.fill_row(sample == SAMPLE_PROFILE, True)  # one copy of the row code
         return self.steps[None] - self.steps_good[None], self.status[None]
 
     @ti.kernel
