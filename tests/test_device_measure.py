@@ -167,3 +167,29 @@ def test_the_steady_test_reads_the_waiting_rows_without_a_copy_out():
         assert got == (None if k is None else int(s["step"][k]))
         found.append(got)
     assert found[0] is None and any(f is not None for f in found), found
+
+
+def test_a_launch_that_stops_short_fills_no_row():
+    """The free flight's launch fills the row it was asked for only when it completed its
+    steps with no guard fired: a launch that a sphere beyond the top wall stops at its first
+    step leaves the device's row counter where it was, while a completed launch before it
+    moved the counter by one row."""
+    from taichi_shear.engine import OK, SAMPLE_PROFILE
+
+    sim = Simulation(make_params(CELL, {"e": 0.8}, {}).validate())
+    assert sim.engine.lazy
+    m = Measurements(sim, **OPTIONS)
+    sim.advance(500)
+    m.sync()
+    dev, eng = m.dev, sim.engine
+    rows = int(dev.next_row[None])
+    dev.prepare_row()
+    assert eng.advance(250, SAMPLE_PROFILE, dev) == 250 and eng.launch_status == OK
+    dev.row_filled()
+    assert int(dev.next_row[None]) == rows + 1
+    x, v = eng.positions(), eng.velocities()
+    x[5, 1] = sim.scene.y_hi + 0.01
+    eng.load(x, v)
+    dev.prepare_row()
+    assert eng.advance(250, SAMPLE_PROFILE, dev) < 250 and eng.launch_status != OK
+    assert int(dev.next_row[None]) == rows + 1
