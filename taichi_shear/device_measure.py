@@ -13,9 +13,9 @@ calls it when it is read: a file, a checkpoint, the steady test), so a run with 
 measurements on costs little more than one without.  A sample is one launch, and in serial
 mode one task: on the CPU each top-level loop of a kernel pays a thread-pool hand-off (tens
 of microseconds), more than the loops' own arithmetic on the paper's cell.  With the free
-flight there is no launch of the sampler's own: the engine's launch that ends at the sample's
-step runs :meth:`DeviceSampler.fill_row` at its end (Engine.advance), the spheres still in
-cache.
+flight there is no launch of the sampler's own: the launch that ends at the sample's step is
+the sampler's kernel :meth:`DeviceSampler._advance_engine` (Engine.advance calls it), the
+engine's steps and then :meth:`DeviceSampler.fill_row`, the spheres still in cache.
 
 One pass: a slice's velocity fluctuations are summed as sum (v - m)^2 = sum v.v - |sum v|^2 / n
 (and the slabs' kinetic stress as sum w v v^T - (sum w v)(sum w v)^T / W), not about the mean in
@@ -35,8 +35,10 @@ import numpy as np
 import taichi as ti
 
 from . import reuse
+from .engine import SAMPLE_PROFILE
 from .measure import FLAT_SEGMENT, PROFILE_FIELDS, TEMPERATURE_SLICES
 from .oriented import data_oriented
+from .state import OK
 from .units import RADIUS, SPHERE_MASS, SPHERE_VOLUME
 
 ROW_T, ROW_WALL, ROW_STEPS, ROW_TRAP_BOTTOM, ROW_TRAP_TOP = 0, 1, 7, 8, 9
@@ -70,7 +72,6 @@ class DeviceSampler:
     engine: a kept sampler is taken again only for the same engine object)."""
 
     PER_RUN = ("_order", "rows")
-    active = True  # a sampler the engine's free-flight launch fills rows of (engine.NO_SAMPLER)
 
     def __init__(self, engine, h: float, lx: float, lz: float, nslices: int, trap_depth: float,
                  kn: float, gamma_pp: float, gamma_wall: float,
@@ -180,6 +181,23 @@ class DeviceSampler:
             for _ in range(1):
                 self._finish(row, slices)
             self.next_row[None] = row + 1
+
+    @ti.kernel
+    def _advance_engine(self, nsteps: ti.i32, sample: ti.i32) -> (ti.i64, ti.i32):
+        """The engine's free-flight launch (Engine.lazy_launch), then, if it completed its
+        steps with no guard fired and ``sample`` asks (engine.SAMPLE_SERIES, SAMPLE_PROFILE),
+        the next row, the spheres still in cache; returns (steps done, status) as the
+        engine's own launch does.  A kernel of the sampler's, so the engine's launch without
+        a row takes no sampler argument.  The row is a serial task of its own at the kernel's
+        top level (a statement that is not a loop: it runs on the launching thread, no
+        hand-off), after the steps' loop: so that loop compiles as in the kernel without a
+        row (in the same task, the row's code made every step ~1.3 % slower, filled or not)."""
+        eng = self.eng
+        eng.lazy_launch(nsteps)
+        done = eng.steps[None] - eng.steps_good[None]
+        if sample != 0 and eng.decision[None] == OK and done == nsteps:
+            self.fill_row(sample == SAMPLE_PROFILE, True)
+        return done, eng.status[None]
 
     @ti.func
     def fill_row(self, slices, hot_pairs: ti.template()):

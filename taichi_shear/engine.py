@@ -92,16 +92,6 @@ SAMPLE_NONE, SAMPLE_SERIES, SAMPLE_PROFILE = 0, 1, 2
 """What a lazy launch samples at its end (Engine.advance): nothing, a series row, a series row
 with its profile row."""
 
-
-@data_oriented
-class NoSampler:
-    """The sampler argument of a lazy launch that samples nothing (its kernel is compiled
-    without the sampling code)."""
-
-    active = False
-
-
-NO_SAMPLER = NoSampler()
 QUIET_PATH = True  # False: every sphere's drift takes the full update (a reference for tests)
 
 
@@ -245,28 +235,26 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
                 self.member_steps(slot // TEAM_SLOT, nsteps)
 
     @ti.kernel
-    def _advance_lazy(self, nsteps: ti.i32, resume: ti.i32, sample: ti.i32,
-                      sampler: ti.template()) -> (ti.i64, ti.i32):
-        """The state backed up (keep_good's copy), then nsteps whole steps of the lazy
-        schedule (freeflight.py), one thread, from the last launch's lazy state where
-        ``resume`` (FreeFlight.ff_steps); then, if the launch completed them and ``sample``
-        asks (SAMPLE_SERIES, SAMPLE_PROFILE), a row of ``sampler``'s buffers (a DeviceSampler
-        of this engine, or NO_SAMPLER: compiled without) while the spheres are still in cache,
-        at no launch of its own.  Returns (steps done, status): no field reads on the host
-        (~6 us each) and no launch of keep_good's own (~30 us), per launch of ~2.5 ms."""
+    def _advance_lazy(self, nsteps: ti.i32) -> (ti.i64, ti.i32):
+        """:meth:`lazy_launch` alone (no measurement row); returns (steps done, status).  A
+        launch with a row is the sampler's kernel (DeviceSampler._advance_engine)."""
+        self.lazy_launch(nsteps)
+        return self.steps[None] - self.steps_good[None], self.status[None]
+
+    @ti.func
+    def lazy_launch(self, nsteps):
+        """At a kernel's top level: the state backed up (keep_good's copy; steps_good is then
+        the launch's first step), then nsteps whole steps of the lazy schedule
+        (freeflight.py), one thread, going on from the last launch's lazy state where it
+        can (FreeFlight.ff_steps).  The launch's arguments are only what changes from launch
+        to launch: on the host each costs ~4 us, and a kernel's template argument ~11 us, per
+        launch of ~2 ms; its results come back as the kernel's return values, not as field
+        reads (~6 us each), and the backup is no launch of keep_good's own (~30 us)."""
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.keep_state()  # steps_good: the launch's first step
+            self.keep_state()
             self.decision[None] = self.status[None]
-            self.ff_steps(nsteps, resume)
-        # the row at the kernel's top level, not in the loop: a serial task of its own (run on
-        # the launching thread, no hand-off), so the stepping loop compiles as in the variant
-        # without a sampler; inside the loop its code made every step ~1.3 % slower, filled or not
-        if ti.static(sampler.active):
-            done = self.steps[None] - self.steps_good[None]
-            if sample != 0 and self.decision[None] == OK and done == nsteps:
-                sampler.fill_row(sample == SAMPLE_PROFILE, True)  # one copy of the row code
-        return self.steps[None] - self.steps_good[None], self.status[None]
+            self.ff_steps(nsteps)
 
     @ti.kernel
     def _restart_serial(self, close: ti.template()):
@@ -419,15 +407,12 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         return done
 
     def _step_kernel(self, nsteps: int, sample: int, sampler):
-        """The serial mode's launch: the lazy schedule's (with its sampler; it returns (steps
-        done, status)) or the team's."""
+        """The serial mode's launch: the lazy schedule's (the engine's kernel, or with a row the
+        sampler's; either returns (steps done, status)) or the team's."""
         if self.lazy:
-            resume = int(self._ff_resumable)
-            self._ff_resumable = False  # until the launch has returned
-            out = self._advance_lazy(nsteps, resume, sample,
-                                     NO_SAMPLER if sampler is None else sampler)
-            self._ff_resumable = True
-            return out
+            if sampler is None:
+                return self._advance_lazy(nsteps)
+            return sampler._advance_engine(nsteps, sample)
         self._advance_serial(nsteps)
         return None
 

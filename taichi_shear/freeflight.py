@@ -113,8 +113,9 @@ class FreeFlight:
         # again, pairs checked, flowing spheres' events, active drifts, steps, launches that
         # went on from the last one's lazy state, launches in all
         self.ff_stat = reuse.field(ti.i64, 8)
-        self.ff_live = reuse.field(ti.i32, ())  # 1: the last launch completed (its state goes on)
-        self._ff_resumable = False  # False: the host wrote the state since the last launch
+        # 1: the last launch completed and the host wrote nothing since (its state goes on)
+        self.ff_live = reuse.field(ti.i32, ())
+        self.ff_forget()  # (a reused engine's field may hold its last run's 1)
         self.pb_base = reuse.field(ti.i64, ())
         self.ff_full = reuse.field(ti.i32, ())
         self.pb_per = reuse.field(ti.f64, ())
@@ -137,8 +138,9 @@ class FreeFlight:
     def ff_forget(self) -> None:
         """The host wrote the state (positions, velocities, accelerations, the step count or
         the list): the next launch of the lazy schedule starts afresh instead of going on from
-        the last one's lazy spheres, events and pair buckets."""
-        self._ff_resumable = False
+        the last one's lazy spheres, events and pair buckets (one field write here, at a host
+        write, rather than an argument of every launch)."""
+        self.ff_live[None] = 0
 
     # ------------------------------------------------------------------ lazy positions
     @ti.func
@@ -520,15 +522,15 @@ class FreeFlight:
         self.ff_full[None] = 1
 
     @ti.func
-    def ff_steps(self, nsteps, resume):
+    def ff_steps(self, nsteps):
         """nsteps whole steps of the lazy schedule (one thread): the step-by-step schedule's
         steps (member_steps) with the same arithmetic, touching only what can change; from
-        the last launch's lazy state where ``resume`` (the host wrote nothing since, see
-        ff_forget) and that launch completed, else from a fresh start (ff_begin)."""
+        the last launch's lazy state where that launch completed and the host wrote nothing
+        since (ff_live; ff_forget), else from a fresh start (ff_begin)."""
         s0 = self.steps[None]
         self.ff_end[None] = s0 + nsteps
         self.ff_stat[7] += 1
-        if resume != 0 and self.ff_live[None] != 0:
+        if self.ff_live[None] != 0:
             self.ff_stat[6] += 1
             self.ff_file_waiting()
         else:
