@@ -115,7 +115,7 @@ class FreeFlight:
         self.ff_stat = reuse.field(ti.i64, 8)
         # 1: the last launch completed and the host wrote nothing since (its state goes on)
         self.ff_live = reuse.field(ti.i32, ())
-        self.ff_forget()  # (a reused engine's field may hold its last run's 1)
+        self.ff_forget()  # a new engine starts afresh (taichi_shear.reuse zeroes a kept one's too)
         self.pb_base = reuse.field(ti.i64, ())
         self.ff_full = reuse.field(ti.i32, ())
         self.pb_per = reuse.field(ti.f64, ())
