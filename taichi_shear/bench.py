@@ -217,19 +217,36 @@ def measurement_cost(sim, steps: int, rounds: int) -> dict:
     copy-outs of full buffers (every DEFAULT_CAPACITY rows) counted at their share), "observers_share"
     (per set: the share of its wall time spent in its observers), "identical" (whether the
     two copies ended with the same positions and velocities, bit for bit), "teams" (the
-    copies' threads at the start and at the end: a team that went on with one thread,
-    run.team_watch, makes the pairs unlike), "sample_s" (:func:`sampler_time`)}."""
+    copies' threads at the start and at the end: a team that went on with one thread makes
+    the pairs unlike), "sample_s" (:func:`sampler_time`)}.  A team's watch (run.team_watch)
+    is off in both copies during the paired runs and restored after: on a busy machine it
+    sent one copy, or both at different times, to one thread mid-way, so the pairs compared
+    unlike runs; it runs with or without the measurements, so it is no part of their cost."""
+    from .simulation import Simulation
+
+    user = list(sim.observers)
+    twin = Simulation(sim.params)
+    s = sim.snapshot()
+    copies = (sim, twin)
+    watch = [c.params.run.team_watch for c in copies]
+    try:
+        for c in copies:
+            c.params.run.team_watch = False
+        return _paired_rounds(sim, copies, s, user, steps, rounds)
+    finally:
+        for c, w in zip(copies, watch):
+            c.params.run.team_watch = w
+
+
+def _paired_rounds(sim, copies, s, user, steps, rounds) -> dict:
+    """:func:`measurement_cost`'s rounds on the two ``copies`` (sim first) from snapshot ``s``;
+    ``user``: sim's own observers, given back at the end."""
     import numpy as np
 
     from .observers import Measurements
     from .params import RunParams
-    from .simulation import Simulation
 
-    user = list(sim.observers)
     bare = [o for o in user if not isinstance(o[1], Measurements)]
-    twin = Simulation(sim.params)
-    s = sim.snapshot()
-    copies = (sim, twin)
     for c in copies:  # both from the same state, the same sphere order, a fresh list
         c.restore(s.x, s.v, s.acc, s.step, s.wall_sums, s.wall_steps, sim.engine.order)
     teams = [c.team for c in copies]  # threads at the start (sim's may have gone on with one)
