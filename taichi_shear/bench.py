@@ -275,7 +275,8 @@ def _paired_rounds(sim, copies, s, user, steps, rounds) -> dict:
                     share[lab][0] += c.timings["observers_s"] - o0
                     share[lab][1] += wall
     end = [c.snapshot() for c in copies]
-    # a team that went on with one thread (run.team_watch): the pairs compared unlike runs
+    # a copy that went on with one thread (the watch in sim's timing before the pairs, or the
+    # team's stall guard, ERR_TEAM, during them): the pairs compared unlike runs
     teams += [c.team for c in copies]
     every = times["device"]["without"] + times["numpy"]["without"]
     out = {"without": steps / statistics.median(every)}
@@ -661,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
         if len(set(mc["teams"])) > 1:
             print(f"NOTE: the copies did not keep one thread count (threads at the start "
                   f"{mc['teams'][0]} and {mc['teams'][1]}, at the end {mc['teams'][2]} and "
-                  f"{mc['teams'][3]}: run.team_watch went on with one thread): the pairs "
+                  f"{mc['teams'][3]}: a copy went on with one thread before or during the pairs): the pairs "
                   f"compared unlike runs, so these overheads do not measure the measurements")
         per_interval = d.profile_every / mc["without"]
         sh = mc["observers_share"]
