@@ -38,8 +38,9 @@ Two modes run the same per-sphere functions:
   Newton's third law).  On this CPU a parallel loop costs ~100 us to launch, more than a whole
   step of the paper's cell, so one launch per n steps on one thread beats parallel loops.
   With ``team`` > 1 threads the same kernel runs as one persistent team: each member drifts and
-  kicks its share of the spheres and sums the forces of its share of the pairs into its own
-  buffer; the members meet at spin barriers (two a step, ~0.04 us each here) instead of
+  kicks its share of the spheres (slabs in y: ordering.py) and sums the forces of their rows,
+  into the spheres' own buffer frc and, for a partner past its share's end (a thin band of
+  slots), into its spill buffer; the members meet at spin barriers (two a step, ~0.04 us each here) instead of
   launching parallel loops.  A barrier that spins for seconds means the members are not running
   at the same time; the launch then stops with ``ERR_TEAM`` and the driver restarts from the
   last good state with one thread.
@@ -55,8 +56,9 @@ The trajectory is bit-identical run to run and between the two modes (serial wit
 rows of the list are sorted by index and every sphere receives its force terms in the same order
 (flat walls, then partners by increasing index); the forces do not depend on when the list was
 built, so neither the skin nor a restart from a checkpoint changes them.  A team of T threads
-sums each sphere's force as (its member-0 buffer) + (member 1's) + ..., a fixed order for a
-fixed T: bit-identical run to run for the same T, equal to one thread to rounding.
+sums each sphere's force as (its buffer, summed by its own member) + (the spills of the
+members before it, in order), a fixed order for a fixed T: bit-identical run to run for the
+same T, equal to one thread to rounding.
 """
 
 import taichi as ti
@@ -191,6 +193,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
             self.nl.build_row(i, self.x, self.box, self.member_shift(t))
             n += self.nl.count[i]
         self.member_rows[t] = n
+        self.set_reach(t)
         gen = self.barrier(gen, ROWS, t)
         if self.decision[None] == OK:
             self.nl.flatten_range(lo, hi, self.row_lo[t])

@@ -1,8 +1,8 @@
 """Force assembly (a part of :class:`taichi_shear.engine.Engine`): the contact force of a listed
 pair (the law itself is :func:`taichi_shear.contact.normal_force`), the flat walls, each
-sphere's force buffer and, for a team of threads, every member's own buffers and wall sums,
-added in a fixed order (member 0, then the others) so a team's trajectory is the same run to
-run.
+sphere's force buffer and, for a team of threads, the members' spill buffers and wall sums,
+added in a fixed order (the sphere's buffer, then the spills of the members before it) so a
+team's trajectory is the same run to run.
 """
 
 import taichi as ti
@@ -18,11 +18,16 @@ class ForceAssembly:
     """Pair, wall and buffer functions (a mixin of Engine)."""
 
     def _alloc_team_buffers(self, dtype) -> None:
-        """Per-member force buffers (member 0 uses frc) and wall sums (member 0 uses
-        wall_force) of a team of threads."""
+        """A team's force buffers and wall sums (member 0 uses wall_force).  Each member adds
+        the forces on its own share of the spheres to frc and those on a later member's
+        spheres (the partners j > i of its pairs across the share's upper end) to its spill
+        buffer frc_extra[t]; spill[t] holds [lo, hi) of the slots that can have a term there
+        (a thin band of slots: the spheres are sorted in slabs of y)."""
         t = self.team
         self.frc_extra = reuse.vector(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
         self.wall_extra = reuse.vector(3, ti.f64, (max(1, t - 1), 2))
+        self.spill = reuse.field(ti.i32, (max(1, t - 1), 2))
+        self.own_hi = reuse.field(ti.i32, t)  # the end of the slots member t adds to frc
 
     @ti.func
     def dashpot_velocity(self, j):
@@ -77,39 +82,48 @@ class ForceAssembly:
 
     @ti.func
     def force_add(self, t, i, f):
-        """Add f to flowing sphere i's force buffer (team member t's own buffer when t > 0)."""
+        """Add f to flowing sphere i's force buffer: frc when i is in member t's share (every
+        sphere is, with one thread), else member t's spill buffer."""
         if ti.static(self.team == 1):
             self.frc[i] += f
         else:
-            if t == 0:
+            if i < self.own_hi[t]:
                 self.frc[i] += f
             else:
-                self.frc_extra[t - 1, i] += f
+                self.frc_extra[t, i] += f
 
     @ti.func
     def force_sum(self, i):
-        """(sphere i's summed force: member 0's buffer, then the other members' in order;
-        whether every buffer is empty: a sum of 0 from buffers that cancel is not)."""
+        """(sphere i's summed force: frc, then the earlier members' spill buffers in order
+        where their bands reach i; whether every buffer is empty: a sum of 0 from buffers that
+        cancel is not)."""
         f = self.frc[i]
         empty = is_zero(f)
         if ti.static(self.team > 1):
             for k in ti.static(range(self.team - 1)):
-                fk = self.frc_extra[k, i]
-                f += fk
-                empty = empty & is_zero(fk)
+                if self.in_spill(k, i):
+                    fk = self.frc_extra[k, i]
+                    f += fk
+                    empty = empty & is_zero(fk)
         return f, empty
 
     @ti.func
+    def in_spill(self, k, i):
+        """Whether member k's spill buffer can hold a term of slot i."""
+        return (i >= self.spill[k, 0]) & (i < self.spill[k, 1])
+
+    @ti.func
     def clear_extra_forces(self, i):
-        """Empty the other members' buffers of sphere i for the next step."""
+        """Empty the spill buffers of sphere i for the next step."""
         if ti.static(self.team > 1):
             for k in ti.static(range(self.team - 1)):
-                if not is_zero(self.frc_extra[k, i]):
-                    self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+                if self.in_spill(k, i):
+                    if not is_zero(self.frc_extra[k, i]):
+                        self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
 
     @ti.func
     def total_force(self, i):
-        """Sphere i's summed force, emptying the other members' buffers for the next step."""
+        """Sphere i's summed force, emptying the spill buffers for the next step."""
         f, _ = self.force_sum(i)
         self.clear_extra_forces(i)
         return f
@@ -185,12 +199,18 @@ class ForceAssembly:
 
     @ti.func
     def forces_serial(self):
-        """Half list, pair by pair in (i, j) order: the same summation order as the rows."""
+        """Half list, pair by pair in (i, j) order: the same summation order as the rows.  One
+        thread, every force into frc (with a team, member 0 owns every slot meanwhile)."""
+        if ti.static(self.team > 1):
+            self.own_hi[0] = self.n_flow
         for p in range(self.nl.n_pairs[None]):
             self.listed_pair_force(p, 0)
+        if ti.static(self.team > 1):
+            self.own_hi[0] = self.share(0, self.n_flow)[1]
 
     @ti.func
     def forces_member(self, t):
-        """Team member t's run of the pairs, into its own buffers."""
+        """Team member t's run of the pairs: the rows of its share of the spheres (frc, and
+        its spill buffer for partners past its share)."""
         for p in range(self.pair_lo[t], self.pair_lo[t + 1]):
             self.listed_pair_force(p, t)

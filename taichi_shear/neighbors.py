@@ -427,7 +427,7 @@ class ListLifecycle:
             self.status[None] = OVERFLOW
         elif ti.static(self.mode == "serial"):
             self.nl.flatten_rows()
-            self.split_pairs()
+            self.share_pairs()
 
     @ti.func
     def bin_spheres(self):
@@ -444,14 +444,6 @@ class ListLifecycle:
             self.nl.prefix_sum()
         for i in range(self.n_all):
             self.nl.scatter_one(i)
-
-    @ti.func
-    def split_pairs(self):
-        """Share the flattened pairs among the team members in equal contiguous runs."""
-        n = self.nl.n_pairs[None]
-        m = self.members[None]
-        for k in range(self.team + 1):
-            self.pair_lo[k] = ti.cast(ti.cast(n, ti.i64) * ti.min(k, m) // m, ti.i32)
 
     def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(i, j) of the neighbour list, each flowing pair once plus the wall partners, as

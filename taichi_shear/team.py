@@ -81,9 +81,10 @@ class Team:
             for k in ti.static(range(self.team)):
                 self.row_lo[k + 1] = self.row_lo[k] + ti.select(k < self.members[None],
                                                                 self.member_rows[k], 0)
-        if ti.static(kind == FLATTENED):  # rows flattened: share the pairs out
+        if ti.static(kind == FLATTENED):  # rows flattened: each member's pairs are its rows'
             self.nl.n_pairs[None] = self.row_lo[self.team]
-            self.split_pairs()
+            for k in ti.static(range(self.team + 1)):
+                self.pair_lo[k] = self.row_lo[k]
         self.decision[None] = self.status[None]
 
     @ti.func
@@ -139,8 +140,9 @@ class Team:
 
     def one_member(self) -> None:
         """From the next launch on, member 0 alone does all the work (the team's kernel as
-        compiled, with one member: each sphere's force is member 0's buffer plus the others'
-        empty ones, so the steps are one thread's, bit for bit, with no new engine to build)."""
+        compiled, with one member: member 0 owns every sphere, so each sphere's force is its
+        buffer alone and no spill band is read, and the steps are one thread's, bit for bit,
+        with no new engine to build)."""
         self.members[None] = 1
         self._share_pairs_again()
 
@@ -150,7 +152,61 @@ class Team:
         until the next build)."""
         ti.loop_config(serialize=True)
         for _ in range(1):
-            self.split_pairs()
+            self.share_pairs()
+
+    @ti.func
+    def share_pairs(self):
+        """Serial code, after a build of the whole list: each member's pairs are the rows of its
+        share of the spheres (pair_lo), with their slots (own_hi) and spill bands
+        (:meth:`set_reach`); the spill buffers start empty.  With one thread, every pair."""
+        if ti.static(self.team == 1):
+            self.pair_lo[0] = 0
+            self.pair_lo[1] = self.nl.n_pairs[None]
+        else:
+            m = self.members[None]
+            for k in ti.static(range(self.team + 1)):
+                lo = self.n_flow
+                if k < m:
+                    lo = self.share(k, self.n_flow)[0]
+                self.pair_lo[k] = self.first_pair_of(lo)
+            for k in ti.static(range(self.team)):
+                self.set_reach(k)
+            for k, i in ti.ndrange(self.team - 1, self.n_flow):
+                self.frc_extra[k, i] = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
+
+    @ti.func
+    def first_pair_of(self, i0):
+        """The first flattened pair whose row is i0 or later (pair_i is in row order)."""
+        lo, hi = 0, self.nl.n_pairs[None]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if self.nl.pair_i[mid] < i0:
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo
+
+    @ti.func
+    def set_reach(self, t):
+        """Member t's slots after its rows are built: it adds to frc up to its share's end
+        (own_hi) and to its spill buffer from there to the largest flowing partner of its rows
+        (a row is sorted, its flowing partners before its wall spheres); an empty band for a
+        member that does not work."""
+        lo, hi = self.n_flow, self.n_flow
+        if t < self.members[None]:
+            lo, hi = self.share(t, self.n_flow)
+        self.own_hi[t] = hi
+        if ti.static(self.team > 1):
+            if t < self.team - 1:
+                reach = hi
+                for i in range(lo, hi):
+                    m = self.nl.count[i] - 1
+                    while m >= 0 and self.nl.nbr[i, m] >= self.n_flow:
+                        m -= 1
+                    if m >= 0:
+                        reach = ti.max(reach, self.nl.nbr[i, m] + 1)
+                self.spill[t, 0] = hi
+                self.spill[t, 1] = reach
 
     def take_spins(self):
         """Each member's barrier spins since the last call (a NumPy array), then zero."""

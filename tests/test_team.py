@@ -74,8 +74,8 @@ def test_team_of_two_matches_one_thread_and_is_deterministic(tmp_path):
     # the same thread count: bit-identical
     for k in ("x", "v", "wf"):
         assert np.array_equal(a[k], b[k]), k
-    # against one thread only the order of the force sums differs (member 0's buffer, then
-    # member 1's): rounding, 1e-16 per sum, has not grown past 1e-10 in 3000 steps
+    # against one thread only the order of the force sums differs (a sphere's own member's
+    # terms, then member 0's spill): rounding, 1e-16 per sum, has not grown past 1e-10 in 3000 steps
     np.testing.assert_allclose(a["x"], one["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
@@ -129,3 +129,58 @@ def test_team_handles_a_list_overflow(tmp_path):
     assert info["team"] == 2 and info["steps"] == 3000
     np.testing.assert_allclose(got["x"], ref["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(got["v"], ref["v"], rtol=0, atol=1e-10)
+
+
+SHARES = r"""
+import json, sys
+import numpy as np
+from taichi_shear.params import Params
+from taichi_shear.simulation import Simulation
+
+p = Params.from_dict({
+    "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
+              "seed": 5, "placement": "lattice"},
+    "contact": {"e": 0.7},
+    "run": {"threads": 2, "progress": False, "skin": 0.02, "team_watch": False}}).validate()
+sim = Simulation(p)
+sim.run(3000)  # the flow mixed the lattice; the last build was the team's (member_rebuild)
+e = sim.engine
+
+def shares():
+    n = int(e.nl.n_pairs[None])
+    return {"pair_lo": e.pair_lo.to_numpy().tolist(), "own_hi": e.own_hi.to_numpy().tolist(),
+            "spill": e.spill.to_numpy().tolist(), "pi": e.nl.pair_i.to_numpy()[:n].tolist(),
+            "pj": e.nl.pair_j.to_numpy()[:n].tolist()}
+
+team_build = shares()
+e.rebuild()  # the serial build of the whole list (share_pairs)
+print(json.dumps({"team": team_build, "serial": shares(), "n_flow": e.n_flow,
+                  "builds": int(e.nl.builds[None])}))
+"""
+
+
+def test_team_members_own_the_rows_of_their_spheres(tmp_path):
+    """Each member's pairs are the rows of its half of the spheres, it adds their forces to its
+    own spheres' buffer and to its spill buffer only for partners past its half's end: checked
+    against the listed pairs in NumPy, after a build by the team and after the serial build of
+    the same state (the two ways the shares are set)."""
+    r = subprocess.run([sys.executable, "-c", SHARES], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    n_flow = got["n_flow"]
+    half = n_flow // 2  # Team.share(0, n_flow) of two members
+    assert got["builds"] > 2
+    for how in ("team", "serial"):
+        s = got[how]
+        pi, pj = np.array(s["pi"]), np.array(s["pj"])
+        assert np.all(np.diff(pi) >= 0)  # rows in order
+        assert s["pair_lo"] == [0, int(np.searchsorted(pi, half)), len(pi)], how
+        assert s["own_hi"] == [half, n_flow], how
+        mine = (pi < half) & (pj < n_flow)  # member 0's pairs with a flowing partner
+        reach = max(half, int(pj[mine].max()) + 1)
+        assert s["spill"][0] == [half, reach], how
+        assert reach > half, how  # the band is not empty here: the spill is exercised
+        # member 1's pairs never reach back into member 0's spheres
+        assert np.all(pj[pi >= half] > pi[pi >= half])
+    assert got["team"]["spill"] == got["serial"]["spill"]
