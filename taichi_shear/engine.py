@@ -40,8 +40,10 @@ Two modes run the same per-sphere functions:
   With ``team`` > 1 threads the same kernel runs as one persistent team: each member drifts and
   kicks its share of the spheres (slabs in y: ordering.py) and sums the forces of their rows,
   into the spheres' own buffer frc and, for a partner past its share's end (a thin band of
-  slots), into its spill buffer; the members meet at spin barriers (two a step, ~0.04 us each here) instead of
-  launching parallel loops.  A barrier that spins for seconds means the members are not running
+  slots), into its spill buffer; a member done with its drift takes its partner's remaining
+  chunks of DRIFT_CHUNK spheres (Team.drift_shared), so a member held up delays the drift by
+  at most a chunk; the members meet at spin barriers (two a step, ~0.04 us each here) instead
+  of launching parallel loops.  A barrier that spins for seconds means the members are not running
   at the same time; the launch then stops with ``ERR_TEAM`` and the driver restarts from the
   last good state with one thread.
 * ``parallel`` (GPU, or several CPU threads): one step is a few parallel top-level loops over a
@@ -209,8 +211,14 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         for s in range(nsteps):
             if self.decision[None] == OK:
                 self.set_shift(t, step0 + s + 1)
-                self.wmax_member[t] = self.drift_range(lo, hi, self.n_flow + wlo,
-                                                       self.n_flow + whi, s > 0, t)
+                if ti.static(self.team > 1):
+                    w2 = self.drift_shared(t, s > 0)
+                    for i in range(self.n_flow + wlo, self.n_flow + whi):
+                        w2 = ti.max(w2, self.drift_wall(i, t))
+                    self.wmax_member[t] = ti.cast(w2, ti.f64)
+                else:
+                    self.wmax_member[t] = self.drift_range(lo, hi, self.n_flow + wlo,
+                                                           self.n_flow + whi, s > 0, t)
                 gen = self.barrier(gen, DRIFTED, t)
                 if self.decision[None] == OK and self.rebuild_now[None] != 0:
                     gen = self.member_rebuild(t, lo, hi, gen)
@@ -222,10 +230,11 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
                             self.kick_one(i)
         if ti.static(self.team > 1):
             if t == 0:  # every member's wall sums were written before its last barrier
-                for k in ti.static(range(self.team - 1)):
+                for k in range(self.wall_sinks - 1):  # in sink order: the same run to run
                     for w in range(2):
-                        self.wall_force[w] += self.wall_extra[k, w]
-                        self.wall_extra[k, w] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+                        if not is_zero(self.wall_extra[k, w]):
+                            self.wall_force[w] += self.wall_extra[k, w]
+                            self.wall_extra[k, w] = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
 
     @ti.kernel
     def _advance_serial(self, nsteps: ti.i32):
@@ -292,7 +301,7 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         for i in range(self.n_all):
             d2 = 0.0
             if i < self.n_flow:
-                d2 = ti.cast(self.drift_flowing(i, kick != 0, 0), ti.f64)
+                d2 = ti.cast(self.drift_flowing(i, kick != 0, 0, 0), ti.f64)
             else:
                 d2 = ti.cast(self.drift_wall(i, 0), ti.f64)
             ti.atomic_max(w2, d2)

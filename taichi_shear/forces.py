@@ -7,7 +7,7 @@ team's trajectory is the same run to run.
 
 import taichi as ti
 
-from . import reuse
+from . import reuse, team
 from .contact import normal_force
 from .oriented import data_oriented
 from .state import BOTTOM, ERR_OVERLAP, TOP, is_zero
@@ -25,7 +25,12 @@ class ForceAssembly:
         (a thin band of slots: the spheres are sorted in slabs of y)."""
         t = self.team
         self.frc_extra = reuse.vector(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
-        self.wall_extra = reuse.vector(3, ti.f64, (max(1, t - 1), 2))
+        # wall sums: members 1.. (the pairs' reactions), then each drift chunk's (the flat
+        # walls' reactions, Team.drift_shared): sinks 1, 2, ... (sink 0 is wall_force);
+        # team.DRIFT_CHUNK read from its module as the kernels read it (a test may patch it)
+        self.drift_chunks = -(-self.n_flow // team.DRIFT_CHUNK) if t > 1 else 0
+        self.wall_sinks = t + t * self.drift_chunks
+        self.wall_extra = reuse.vector(3, ti.f64, (max(1, self.wall_sinks - 1), 2))
         self.spill = reuse.field(ti.i32, (max(1, t - 1), 2))
         self.own_hi = reuse.field(ti.i32, t)  # the end of the slots member t adds to frc
 
@@ -70,15 +75,17 @@ class ForceAssembly:
         return f[0] + f[1]
 
     @ti.func
-    def wall_add(self, t, w, f):
-        """Add f to wall w's force sum (team member t's own sum when t > 0)."""
+    def wall_add(self, sink, w, f):
+        """Add f to wall w's force sum: wall_force for sink 0 (one thread, team member 0's
+        pairs), else the team's sum ``sink`` (member ``sink``'s pairs, or a drift chunk's:
+        :meth:`Team.chunk_sink`), added to wall_force in sink order at the launch's end."""
         if ti.static(self.team == 1):
             self.wall_force[w] += ti.cast(f, ti.f64)
         else:
-            if t == 0:
+            if sink == 0:
                 self.wall_force[w] += ti.cast(f, ti.f64)
             else:
-                self.wall_extra[t - 1, w] += ti.cast(f, ti.f64)
+                self.wall_extra[sink - 1, w] += ti.cast(f, ti.f64)
 
     @ti.func
     def force_add(self, t, i, f):
@@ -135,13 +142,14 @@ class ForceAssembly:
         self.frc[i] = ti.Vector([0.0, self.flat_wall_force(self.x[i][1], vy), 0.0], dt=self.dtype)
 
     @ti.func
-    def flat_wall_reaction(self, t, f_lo, f_hi):
-        """Add minus the flat walls' y-forces on a sphere to the walls' sums."""
+    def flat_wall_reaction(self, sink, f_lo, f_hi):
+        """Add minus the flat walls' y-forces on a sphere to the walls' sums (``sink``:
+        :meth:`wall_add`)."""
         if ti.static(self.flat_walls):
             if f_lo != 0.0:
-                self.wall_add(t, BOTTOM, ti.Vector([0.0, -f_lo, 0.0]))
+                self.wall_add(sink, BOTTOM, ti.Vector([0.0, -f_lo, 0.0]))
             if f_hi != 0.0:
-                self.wall_add(t, TOP, ti.Vector([0.0, -f_hi, 0.0]))
+                self.wall_add(sink, TOP, ti.Vector([0.0, -f_hi, 0.0]))
 
     @ti.func
     def pair_force(self, i, j, xi, react: ti.template(), t):

@@ -362,7 +362,7 @@ class FreeFlight:
         self.ff_stat[4] += self.ff_n[0]
         for k in range(self.ff_n[0]):
             i = self.act[k]
-            x, v, quiet = self.drift_one(i, kick, 0)
+            x, v, quiet = self.drift_one(i, kick, 0, 0)
             dev2 = ti.cast(self.flow_deviation2(x, v), ti.f64)
             w2 = ti.max(w2, dev2)
             if quiet:

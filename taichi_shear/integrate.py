@@ -21,18 +21,19 @@ class Integrator:
         self.v[i] += self.coef[None].half_dt * a
 
     @ti.func
-    def drift_flowing(self, i, kick, t):
+    def drift_flowing(self, i, kick, t, sink):
         """:meth:`drift_one` of flowing sphere i; returns |v - u_ref(y)|^2 (V^2) for
         :meth:`age_list`."""
-        x, v, _ = self.drift_one(i, kick, t)
+        x, v, _ = self.drift_one(i, kick, t, sink)
         return self.flow_deviation2(x, v)
 
     @ti.func
-    def drift_one(self, i, kick, t):
+    def drift_one(self, i, kick, t, sink):
         """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
         then the first half-kick and drift of the next, the guards, and its force buffer started
         with the flat-wall force at the new position.  One pass over memory for both halves.
-        t: the team member doing it.  Returns (x, v, quiet) after the drift.
+        t: the team member doing it; sink: the wall sums that take the flat walls' reaction
+        (ForceAssembly.wall_add).  Returns (x, v, quiet) after the drift.
 
         Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
         and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
@@ -49,9 +50,9 @@ class Integrator:
             if quiet:
                 self.x[i] = x
             else:
-                x, v = self.drift_busy(i, kick, t, v, a, f)
+                x, v = self.drift_busy(i, kick, t, sink, v, a, f)
         else:  # every sphere by the full update (QUIET_PATH off: the tests' reference)
-            x, v = self.drift_busy(i, kick, t, v, a, f)
+            x, v = self.drift_busy(i, kick, t, sink, v, a, f)
             quiet = False
         return x, v, quiet
 
@@ -72,7 +73,7 @@ class Integrator:
         return ti.floor(x * self.inv_quantum + 0.5) * self.quantum
 
     @ti.func
-    def drift_busy(self, i, kick, t, v, a, f):
+    def drift_busy(self, i, kick, t, sink, v, a, f):
         """:meth:`drift_flowing` of a sphere that is not quiet, from its loaded v, acc and summed
         force f; writes a field only where its value changes.  Returns the new (x, v)."""
         self.clear_extra_forces(i)
@@ -88,7 +89,7 @@ class Integrator:
         self.x[i] = x
         self.check_sphere(i, x, v.norm_sqr())
         fw = self.flat_wall_forces(x[1], self.dashpot_vy(v[1], a[1]))
-        self.flat_wall_reaction(t, fw[0], fw[1])
+        self.flat_wall_reaction(sink, fw[0], fw[1])
         f_start = ti.Vector([0.0, fw[0] + fw[1], 0.0], dt=self.dtype)
         if any_differ(f_start, self.frc[i]):
             self.frc[i] = f_start
@@ -137,7 +138,7 @@ class Integrator:
         (V^2, f64) for :meth:`age_list`."""
         w2 = ti.cast(0.0, self.dtype)
         for i in range(lo, hi):
-            w2 = ti.max(w2, self.drift_flowing(i, kick, t))
+            w2 = ti.max(w2, self.drift_flowing(i, kick, t, t))
         for i in range(wlo, whi):
             w2 = ti.max(w2, self.drift_wall(i, t))
         return ti.cast(w2, ti.f64)

@@ -13,6 +13,11 @@ from .state import ERR_TEAM, OVERFLOW
 # only the first works: Taichi's CPU runtime ran two 1-iteration blocks on one thread, two
 # 512-iteration blocks on two.
 TEAM_SLOT = 512
+DRIFT_CHUNK = 256
+"""Flowing spheres a team member drifts at a time (Team.drift_shared): a member done with its
+own share takes its partner's next chunks, so a member held up (a busier share, the operating
+system) delays the drift by at most one chunk."""
+LINE_INTS = 16  # i32 values in a 64-byte cache line
 SPIN_LIMIT = 1 << 27  # barrier spins (~3 s) before a member concludes the team is not concurrent
 SPIN_PROBE = 1 << 20  # spins of the probe that times one spin (a few ms)
 
@@ -50,6 +55,9 @@ class Team:
         self.spins = reuse.field(ti.i64, t)  # each member's barrier spins since the last reading
         # members that work (<= team): one after the team lost to one thread (one_member)
         self.members = reuse.field(ti.i32, ())
+        # the next undrifted slot of each share, one cache line (LINE_INTS) each: the members
+        # take chunks of their own shares at once, and a shared line would pass between them
+        self.drift_next = reuse.field(ti.i32, (t, LINE_INTS))
         self.probe = reuse.field(ti.i32, ())
         self._spin_s = None
 
@@ -67,6 +75,8 @@ class Team:
         and the flattening offsets; after the flattening (FLATTENED) the pairs' shares; always
         the decision every member reads next."""
         if ti.static(kind == DRIFTED):
+            for k in ti.static(range(self.team)):
+                self.drift_next[k, 0] = 0  # every share drifted: the next drift starts afresh
             wmax = self.wmax_member[0]
             for k in ti.static(range(1, self.team)):
                 if k < self.members[None]:
@@ -86,6 +96,32 @@ class Team:
             for k in ti.static(range(self.team + 1)):
                 self.pair_lo[k] = self.row_lo[k]
         self.decision[None] = self.status[None]
+
+    @ti.func
+    def drift_shared(self, t, kick):
+        """Member t's part of the drift of the flowing spheres: chunks of DRIFT_CHUNK slots
+        taken in turn (an atomic counter per share) from its own share, then from the other
+        members' shares; returns the largest |v - u_ref(y)|^2 of the spheres it drifted.  Who
+        drifts a sphere does not change its drift; the flat walls' reactions go to the
+        chunk's own wall sum (:meth:`chunk_sink`), so the sums do not depend on it either."""
+        w2 = ti.cast(0.0, self.dtype)
+        m = self.members[None]
+        for k in range(m):
+            u = (t + k) % m
+            lo, hi = self.share(u, self.n_flow)
+            c = ti.atomic_add(self.drift_next[u, 0], DRIFT_CHUNK)
+            while lo + c < hi:
+                sink = self.chunk_sink(u, c)
+                for i in range(lo + c, ti.min(lo + c + DRIFT_CHUNK, hi)):
+                    w2 = ti.max(w2, self.drift_flowing(i, kick, t, sink))
+                c = ti.atomic_add(self.drift_next[u, 0], DRIFT_CHUNK)
+        return w2
+
+    @ti.func
+    def chunk_sink(self, u, c):
+        """The wall sum (ForceAssembly.wall_add) of the drift chunk at offset c of member u's
+        share."""
+        return self.team + u * self.drift_chunks + c // DRIFT_CHUNK
 
     @ti.func
     def barrier(self, gen, kind: ti.template(), t):
@@ -141,8 +177,9 @@ class Team:
     def one_member(self) -> None:
         """From the next launch on, member 0 alone does all the work (the team's kernel as
         compiled, with one member: member 0 owns every sphere, so each sphere's force is its
-        buffer alone and no spill band is read, and the steps are one thread's, bit for bit,
-        with no new engine to build)."""
+        buffer alone and no spill band is read, and the positions and velocities are one
+        thread's, bit for bit; the wall sums equal one thread's to rounding, the drift's
+        flat-wall reactions being summed chunk by chunk; no new engine to build)."""
         self.members[None] = 1
         self._share_pairs_again()
 

@@ -27,9 +27,18 @@ p = Params.from_dict({
     "contact": {"e": 0.7},
     # one skin for both (auto gives one thread's lazy schedule a thicker one): the same builds
     "run": {"threads": threads, "progress": False, "steps": 3000, "skin": 0.02}}).validate()
+if "flat" in sys.argv[4:]:  # 64 spheres bouncing off the flat wall at once (its reaction summed
+    # in the drift, Team.drift_shared); their onsets spread over a step
+    p = Params.from_dict({
+        "scene": {"kind": "binary", "partner": "flat_wall", "copies": 64, "speed": 1.0},
+        "contact": {"e": 0.7},
+        "run": {"threads": threads, "progress": False, "steps": 3000, "skin": 0.02}}).validate()
 # every launch counts as lost to one thread ("losing"); the other cases test the team's own
 # arithmetic, which a busy test machine must not switch off half-way (run.team_watch off)
 losing = "losing" in sys.argv[4:]
+if "chunk16" in sys.argv[4:]:  # drift chunks of 16 spheres: 13 a share, taken by either member
+    import taichi_shear.team as team
+    team.DRIFT_CHUNK = 16
 p.run.team_watch = losing
 if losing:
     import taichi_shear.simulation as simulation
@@ -79,6 +88,38 @@ def test_team_of_two_matches_one_thread_and_is_deterministic(tmp_path):
     np.testing.assert_allclose(a["x"], one["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
+
+
+def test_team_drift_in_small_chunks_matches_one_thread_and_is_deterministic(tmp_path):
+    """With drift chunks of 16 spheres the members take many chunks of each share, either
+    member any chunk (Team.drift_shared): every sphere is still drifted once a step, and the
+    flat walls' reactions, summed chunk by chunk, do not depend on who drifted what."""
+    one_info, one = run(tmp_path, "one", 1, 1)
+    a_info, a = run(tmp_path, "a", 2, 2, "chunk16")
+    _, b = run(tmp_path, "b", 2, 2, "chunk16")
+    assert a_info["team"] == 2 and a_info["steps"] == 3000
+    for k in ("x", "v", "wf"):
+        assert np.array_equal(a[k], b[k]), k
+    np.testing.assert_allclose(a["x"], one["x"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
+
+
+def test_team_sums_the_flat_walls_reaction_chunk_by_chunk(tmp_path):
+    """64 spheres that bounce off the flat wall, drifted in chunks of 16 by either member: the
+    wall's reaction (summed in the drift) is bit-identical run to run and equals one thread's
+    to rounding, and every sphere bounced as with one thread."""
+    one_info, one = run(tmp_path, "one", 1, 1, "flat")
+    a_info, a = run(tmp_path, "a", 2, 2, "flat", "chunk16")
+    _, b = run(tmp_path, "b", 2, 2, "flat", "chunk16")
+    assert a_info["team"] == 2
+    for k in ("x", "v", "wf"):
+        assert np.array_equal(a[k], b[k]), k
+    assert np.all(one["v"][:, 1] > 0)  # every sphere bounced
+    assert abs(one["wf"]).max() > 0  # the wall felt them: the reaction sums are exercised
+    # sums of 64 terms in another order: rounding, not a lost or doubled term (1/64)
+    np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-12)
 
 
 def test_team_that_cannot_run_concurrently_falls_back_to_one_thread(tmp_path):
