@@ -478,6 +478,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--busy", type=int, default=0, metavar="K",
                     help="time one thread against the team of --threads while K CPU-bound "
                          "processes keep the machine busy (each run in a fresh process)")
+    ap.add_argument("--team-gain", action="store_true",
+                    help="the team of --threads (at least 2) against one thread, step by step, "
+                         "in one process from one state: --repeats rounds of --steps steps at "
+                         "--n (taichi_shear.team_bench)")
     ap.add_argument("--device-check", action="store_true",
                     help="the GPU path's check and scaling (taichi_shear.device_bench); "
                          "implied by --arch other than cpu")
@@ -537,6 +541,10 @@ def main(argv: list[str] | None = None) -> int:
         one, team = (statistics.median(res[t]["rates"]) for t in (1, args.threads))
         print(f"ratio team / one thread = {team / one:.2f} (target >= 0.9)")
         return 0
+    if args.team_gain:
+        from .team_bench import report as team_report
+
+        return team_report(args.n, args.threads, args.skin, args.steps, args.repeats)
     if args.scaling:
         from .scaling import report as scaling_report
 

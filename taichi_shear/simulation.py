@@ -171,6 +171,16 @@ class Simulation:
         and wall sums at the start of the failed launch."""
         import warnings
 
+        step = self.use_one_thread()
+        warnings.warn(f"run.threads = {self.params.run.threads}: the threads did not run "
+                      f"concurrently; continuing on one thread from step {step}",
+                      RuntimeWarning, stacklevel=2)
+
+    def use_one_thread(self) -> int:
+        """Go on with a one-thread engine (its own kernel, not the team's with one member) from
+        the last good state and its wall sums (the state at the start of the last launch, or
+        of the run); returns that step.  The engine of a team that failed, and the bench's
+        one-thread reference beside a team in the same process (taichi_shear.team_bench)."""
         old = self.engine
         good = old.good_state()
         self.team = 1
@@ -178,9 +188,7 @@ class Simulation:
         new.take_over(old, good, good["wall_force"])
         new.rebuild()
         new.keep_good()
-        warnings.warn(f"run.threads = {self.params.run.threads}: the threads did not run "
-                      f"concurrently; continuing on one thread from step {good['step']}",
-                      RuntimeWarning, stacklevel=2)
+        return int(good["step"])
 
     def _watch_team(self, launch_s: float) -> None:
         """After a good launch of a team: if the longest barrier wait of a member says one

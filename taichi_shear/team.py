@@ -99,29 +99,41 @@ class Team:
 
     @ti.func
     def drift_shared(self, t, kick):
-        """Member t's part of the drift of the flowing spheres: chunks of DRIFT_CHUNK slots
-        taken in turn (an atomic counter per share) from its own share, then from the other
-        members' shares; returns the largest |v - u_ref(y)|^2 of the spheres it drifted.  Who
-        drifts a sphere does not change its drift; the flat walls' reactions go to the
-        chunk's own wall sum (:meth:`chunk_sink`), so the sums do not depend on it either."""
+        """Member t's part of the drift of the flowing spheres: blocks of DRIFT_CHUNK slots
+        taken from its own share, then from the other members' shares, through one atomic
+        counter per share; returns the largest |v - u_ref(y)|^2 of the spheres it drifted.
+        Each take is a run of whole blocks, half of what is left for each member (down to one
+        block): ~10 atomics a share and step, where one a block cost a fence every 256
+        spheres (the team's kernel with one member ran 1.6x slower at N = 200,000).  Who
+        drifts a sphere does not change its drift; the flat walls' reactions go to its
+        block's own wall sum (:meth:`block_sink`), so the sums do not depend on it either."""
         w2 = ti.cast(0.0, self.dtype)
         m = self.members[None]
         for k in range(m):
             u = (t + k) % m
             lo, hi = self.share(u, self.n_flow)
-            c = ti.atomic_add(self.drift_next[u, 0], DRIFT_CHUNK)
-            while lo + c < hi:
-                sink = self.chunk_sink(u, c)
-                for i in range(lo + c, ti.min(lo + c + DRIFT_CHUNK, hi)):
-                    w2 = ti.max(w2, self.drift_flowing(i, kick, t, sink))
-                c = ti.atomic_add(self.drift_next[u, 0], DRIFT_CHUNK)
+            c = self.take_blocks(u, hi - lo, m)
+            while lo + c[0] < hi:
+                for b in range(c[0] // DRIFT_CHUNK, c[1] // DRIFT_CHUNK):
+                    sink = self.block_sink(u, b)
+                    for i in range(lo + b * DRIFT_CHUNK, ti.min(lo + (b + 1) * DRIFT_CHUNK, hi)):
+                        w2 = ti.max(w2, self.drift_flowing(i, kick, t, sink))
+                c = self.take_blocks(u, hi - lo, m)
         return w2
 
     @ti.func
-    def chunk_sink(self, u, c):
-        """The wall sum (ForceAssembly.wall_add) of the drift chunk at offset c of member u's
-        share."""
-        return self.team + u * self.drift_chunks + c // DRIFT_CHUNK
+    def take_blocks(self, u, size, m):
+        """[start, end) offsets in member u's share (``size`` slots) of the next blocks to
+        drift: half of the blocks left for each of the m members, at least one."""
+        left = (size - self.drift_next[u, 0] + DRIFT_CHUNK - 1) // DRIFT_CHUNK
+        take = DRIFT_CHUNK * ti.max(1, left // (2 * m))
+        c = ti.atomic_add(self.drift_next[u, 0], take)
+        return ti.Vector([c, c + take])
+
+    @ti.func
+    def block_sink(self, u, b):
+        """The wall sum (ForceAssembly.wall_add) of drift block b of member u's share."""
+        return self.team + u * self.drift_chunks + b
 
     @ti.func
     def barrier(self, gen, kind: ti.template(), t):

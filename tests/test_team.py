@@ -225,3 +225,28 @@ def test_team_members_own_the_rows_of_their_spheres(tmp_path):
         # member 1's pairs never reach back into member 0's spheres
         assert np.all(pj[pi >= half] > pi[pi >= half])
     assert got["team"]["spill"] == got["serial"]["spill"]
+
+
+GAIN = r"""
+import json
+from taichi_shear.team_bench import team_gain
+r = team_gain(600, 2, 0.02, 200, 3)
+print(json.dumps(r))
+"""
+
+
+def test_team_gain_bench_runs_its_three_copies_as_labelled(tmp_path):
+    """``taichi-shear bench --team-gain``'s copies (no timing is asserted): the team stays a
+    team of two and the others one thread; one thread and the team's kernel with member 0
+    alone end bit-identical (Engine.one_member); the team ends within rounding of them."""
+    r = subprocess.run([sys.executable, "-c", GAIN], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["teams"] == {"team": 2, "one thread": 1, "team kernel, one member": 1}
+    assert got["identical"]
+    # 1,000 steps from one state: at most rounding (a sphere's sum differs from one thread's
+    # order only when partners of both members' rows touch it at once: often not at all)
+    assert got["team_dx"] < 1e-9
+    assert all(v > 0 for v in got["rates"].values())
+    assert len(got["waits"]) == 2
