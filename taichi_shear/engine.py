@@ -40,9 +40,9 @@ Two modes run the same per-sphere functions:
   With ``team`` > 1 threads the same kernel runs as one persistent team: each member drifts and
   kicks its share of the spheres (slabs in y: ordering.py) and sums the forces of their rows,
   into the spheres' own buffer frc and, for a partner past its share's end (a thin band of
-  slots), into its spill buffer; a member done with its drift takes its partner's remaining
-  chunks of DRIFT_CHUNK spheres (Team.drift_shared), so a member held up delays the drift by
-  at most a chunk; the members meet at spin barriers (two a step, ~0.04 us each here) instead
+  slots), into its spill buffer; the drift goes in blocks of DRIFT_CHUNK spheres, and a
+  member done with its own share takes its partner's remaining blocks (Team.drift_shared);
+  the members meet at spin barriers (two a step, ~0.04 us each here) instead
   of launching parallel loops.  A barrier that spins for seconds means the members are not running
   at the same time; the launch then stops with ``ERR_TEAM`` and the driver restarts from the
   last good state with one thread.

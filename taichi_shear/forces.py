@@ -25,7 +25,7 @@ class ForceAssembly:
         (a thin band of slots: the spheres are sorted in slabs of y)."""
         t = self.team
         self.frc_extra = reuse.vector(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
-        # wall sums: members 1.. (the pairs' reactions), then each drift chunk's (the flat
+        # wall sums: members 1.. (the pairs' reactions), then each drift block's (the flat
         # walls' reactions, Team.drift_shared): sinks 1, 2, ... (sink 0 is wall_force);
         # team.DRIFT_CHUNK read from its module as the kernels read it (a test may patch it)
         self.drift_chunks = -(-self.n_flow // team.DRIFT_CHUNK) if t > 1 else 0
@@ -77,8 +77,8 @@ class ForceAssembly:
     @ti.func
     def wall_add(self, sink, w, f):
         """Add f to wall w's force sum: wall_force for sink 0 (one thread, team member 0's
-        pairs), else the team's sum ``sink`` (member ``sink``'s pairs, or a drift chunk's:
-        :meth:`Team.chunk_sink`), added to wall_force in sink order at the launch's end."""
+        pairs), else the team's sum ``sink`` (member ``sink``'s pairs, or a drift block's:
+        :meth:`Team.block_sink`), added to wall_force in sink order at the launch's end."""
         if ti.static(self.team == 1):
             self.wall_force[w] += ti.cast(f, ti.f64)
         else:

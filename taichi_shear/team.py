@@ -14,9 +14,10 @@ from .state import ERR_TEAM, OVERFLOW
 # 512-iteration blocks on two.
 TEAM_SLOT = 512
 DRIFT_CHUNK = 256
-"""Flowing spheres a team member drifts at a time (Team.drift_shared): a member done with its
-own share takes its partner's next chunks, so a member held up (a busier share, the operating
-system) delays the drift by at most one chunk."""
+"""The drift's block of flowing spheres (Team.drift_shared): a member takes runs of whole
+blocks, half of what is left per member, the last ones single blocks, and a member done with
+its own share takes its partner's remaining blocks; so a member held up (a busier share, the
+operating system) near the drift's end delays it by about a block."""
 LINE_INTS = 16  # i32 values in a 64-byte cache line
 SPIN_LIMIT = 1 << 27  # barrier spins (~3 s) before a member concludes the team is not concurrent
 SPIN_PROBE = 1 << 20  # spins of the probe that times one spin (a few ms)
@@ -56,7 +57,7 @@ class Team:
         # members that work (<= team): one after the team lost to one thread (one_member)
         self.members = reuse.field(ti.i32, ())
         # the next undrifted slot of each share, one cache line (LINE_INTS) each: the members
-        # take chunks of their own shares at once, and a shared line would pass between them
+        # take blocks of their own shares at once, and a shared line would pass between them
         self.drift_next = reuse.field(ti.i32, (t, LINE_INTS))
         self.probe = reuse.field(ti.i32, ())
         self._spin_s = None
@@ -191,7 +192,7 @@ class Team:
         compiled, with one member: member 0 owns every sphere, so each sphere's force is its
         buffer alone and no spill band is read, and the positions and velocities are one
         thread's, bit for bit; the wall sums equal one thread's to rounding, the drift's
-        flat-wall reactions being summed chunk by chunk; no new engine to build)."""
+        flat-wall reactions being summed block by block; no new engine to build)."""
         self.members[None] = 1
         self._share_pairs_again()
 

@@ -36,7 +36,7 @@ if "flat" in sys.argv[4:]:  # 64 spheres bouncing off the flat wall at once (its
 # every launch counts as lost to one thread ("losing"); the other cases test the team's own
 # arithmetic, which a busy test machine must not switch off half-way (run.team_watch off)
 losing = "losing" in sys.argv[4:]
-if "chunk16" in sys.argv[4:]:  # drift chunks of 16 spheres: 13 a share, taken by either member
+if "chunk16" in sys.argv[4:]:  # drift blocks of 16 spheres: 13 a share, taken by either member
     import taichi_shear.team as team
     team.DRIFT_CHUNK = 16
 p.run.team_watch = losing
@@ -80,33 +80,33 @@ def test_team_of_two_matches_one_thread_and_is_deterministic(tmp_path):
     _, b = run(tmp_path, "b", 2, 2)
     assert a_info["team"] == 2 and a_info["steps"] == one_info["steps"] == 3000
     assert a_info["builds"] == one_info["builds"] > 1  # the team rebuilt the list as often
-    # the same thread count: bit-identical
+    assert_team_runs_agree(a, b, one)
+
+
+def assert_team_runs_agree(a, b, one):
+    """Two runs of a team of two (a, b) are bit-identical; against one thread only the order
+    of the force sums differs (a sphere's own member's terms, then member 0's spill, and the
+    drift blocks' wall sums): rounding, 1e-16 per sum, has not grown past 1e-10 in 3000 steps."""
     for k in ("x", "v", "wf"):
         assert np.array_equal(a[k], b[k]), k
-    # against one thread only the order of the force sums differs (a sphere's own member's
-    # terms, then member 0's spill): rounding, 1e-16 per sum, has not grown past 1e-10 in 3000 steps
     np.testing.assert_allclose(a["x"], one["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
 
 
-def test_team_drift_in_small_chunks_matches_one_thread_and_is_deterministic(tmp_path):
-    """With drift chunks of 16 spheres the members take many chunks of each share, either
-    member any chunk (Team.drift_shared): every sphere is still drifted once a step, and the
-    flat walls' reactions, summed chunk by chunk, do not depend on who drifted what."""
-    one_info, one = run(tmp_path, "one", 1, 1)
+def test_team_drift_in_small_blocks_matches_one_thread_and_is_deterministic(tmp_path):
+    """With drift blocks of 16 spheres the members take many runs of blocks from each share,
+    either member any run (Team.drift_shared): every sphere is still drifted once a step, and
+    the flat walls' reactions, summed block by block, do not depend on who drifted what."""
+    _, one = run(tmp_path, "one", 1, 1)
     a_info, a = run(tmp_path, "a", 2, 2, "chunk16")
     _, b = run(tmp_path, "b", 2, 2, "chunk16")
     assert a_info["team"] == 2 and a_info["steps"] == 3000
-    for k in ("x", "v", "wf"):
-        assert np.array_equal(a[k], b[k]), k
-    np.testing.assert_allclose(a["x"], one["x"], rtol=0, atol=1e-10)
-    np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-10)
-    np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
+    assert_team_runs_agree(a, b, one)
 
 
-def test_team_sums_the_flat_walls_reaction_chunk_by_chunk(tmp_path):
-    """64 spheres that bounce off the flat wall, drifted in chunks of 16 by either member: the
+def test_team_sums_the_flat_walls_reaction_block_by_block(tmp_path):
+    """64 spheres that bounce off the flat wall, drifted in blocks of 16 by either member: the
     wall's reaction (summed in the drift) is bit-identical run to run and equals one thread's
     to rounding, and every sphere bounced as with one thread."""
     one_info, one = run(tmp_path, "one", 1, 1, "flat")
