@@ -40,7 +40,7 @@ Two modes run the same per-sphere functions:
   With ``team`` > 1 threads the same kernel runs as one persistent team: each member drifts and
   kicks its share of the spheres (slabs in y: ordering.py) and sums the forces of their rows,
   into the spheres' own buffer frc and, for a partner past its share's end (a thin band of
-  slots), into its spill buffer; the drift goes in blocks of DRIFT_CHUNK spheres, and a
+  slots), into its spill buffer; the drift goes in blocks of DRIFT_BLOCK spheres, and a
   member done with its own share takes its partner's remaining blocks (Team.drift_shared);
   the members meet at spin barriers (two a step, ~0.04 us each here) instead
   of launching parallel loops.  A barrier that spins for seconds means the members are not running

@@ -27,9 +27,9 @@ class ForceAssembly:
         self.frc_extra = reuse.vector(3, dtype, (max(1, t - 1), max(1, self.n_flow)))
         # wall sums: members 1.. (the pairs' reactions), then each drift block's (the flat
         # walls' reactions, Team.drift_shared): sinks 1, 2, ... (sink 0 is wall_force);
-        # team.DRIFT_CHUNK read from its module as the kernels read it (a test may patch it)
-        self.drift_chunks = -(-self.n_flow // team.DRIFT_CHUNK) if t > 1 else 0
-        self.wall_sinks = t + t * self.drift_chunks
+        # team.DRIFT_BLOCK read from its module as the kernels read it (a test may patch it)
+        self.drift_blocks = -(-self.n_flow // team.DRIFT_BLOCK) if t > 1 else 0
+        self.wall_sinks = t + t * self.drift_blocks
         self.wall_extra = reuse.vector(3, ti.f64, (max(1, self.wall_sinks - 1), 2))
         self.spill = reuse.field(ti.i32, (max(1, t - 1), 2))
         self.own_hi = reuse.field(ti.i32, t)  # the end of the slots member t adds to frc

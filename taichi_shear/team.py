@@ -13,7 +13,7 @@ from .state import ERR_TEAM, OVERFLOW
 # only the first works: Taichi's CPU runtime ran two 1-iteration blocks on one thread, two
 # 512-iteration blocks on two.
 TEAM_SLOT = 512
-DRIFT_CHUNK = 256
+DRIFT_BLOCK = 256
 """The drift's block of flowing spheres (Team.drift_shared): a member takes runs of whole
 blocks, half of what is left per member, the last ones single blocks, and a member done with
 its own share takes its partner's remaining blocks; so a member held up (a busier share, the
@@ -100,7 +100,7 @@ class Team:
 
     @ti.func
     def drift_shared(self, t, kick):
-        """Member t's part of the drift of the flowing spheres: blocks of DRIFT_CHUNK slots
+        """Member t's part of the drift of the flowing spheres: blocks of DRIFT_BLOCK slots
         taken from its own share, then from the other members' shares, through one atomic
         counter per share; returns the largest |v - u_ref(y)|^2 of the spheres it drifted.
         Each take is a run of whole blocks, half of what is left for each member (down to one
@@ -115,9 +115,9 @@ class Team:
             lo, hi = self.share(u, self.n_flow)
             c = self.take_blocks(u, hi - lo, m)
             while lo + c[0] < hi:
-                for b in range(c[0] // DRIFT_CHUNK, c[1] // DRIFT_CHUNK):
+                for b in range(c[0] // DRIFT_BLOCK, c[1] // DRIFT_BLOCK):
                     sink = self.block_sink(u, b)
-                    for i in range(lo + b * DRIFT_CHUNK, ti.min(lo + (b + 1) * DRIFT_CHUNK, hi)):
+                    for i in range(lo + b * DRIFT_BLOCK, ti.min(lo + (b + 1) * DRIFT_BLOCK, hi)):
                         w2 = ti.max(w2, self.drift_flowing(i, kick, t, sink))
                 c = self.take_blocks(u, hi - lo, m)
         return w2
@@ -126,15 +126,15 @@ class Team:
     def take_blocks(self, u, size, m):
         """[start, end) offsets in member u's share (``size`` slots) of the next blocks to
         drift: half of the blocks left for each of the m members, at least one."""
-        left = (size - self.drift_next[u, 0] + DRIFT_CHUNK - 1) // DRIFT_CHUNK
-        take = DRIFT_CHUNK * ti.max(1, left // (2 * m))
+        left = (size - self.drift_next[u, 0] + DRIFT_BLOCK - 1) // DRIFT_BLOCK
+        take = DRIFT_BLOCK * ti.max(1, left // (2 * m))
         c = ti.atomic_add(self.drift_next[u, 0], take)
         return ti.Vector([c, c + take])
 
     @ti.func
     def block_sink(self, u, b):
         """The wall sum (ForceAssembly.wall_add) of drift block b of member u's share."""
-        return self.team + u * self.drift_chunks + b
+        return self.team + u * self.drift_blocks + b
 
     @ti.func
     def barrier(self, gen, kind: ti.template(), t):

@@ -38,7 +38,7 @@ if "flat" in sys.argv[4:]:  # 64 spheres bouncing off the flat wall at once (its
 losing = "losing" in sys.argv[4:]
 if "chunk16" in sys.argv[4:]:  # drift blocks of 16 spheres: 13 a share, taken by either member
     import taichi_shear.team as team
-    team.DRIFT_CHUNK = 16
+    team.DRIFT_BLOCK = 16
 p.run.team_watch = losing
 if losing:
     import taichi_shear.simulation as simulation
