@@ -43,11 +43,12 @@ def _copies(n: int, threads: int, skin: float, steps: int) -> dict:
 def team_gain(n: int, threads: int, skin: float, steps: int, rounds: int) -> dict:
     """{copy: steps/s (median)}, the paired time ratios of one thread and of the team's kernel
     with one member to the team ((median, lower, upper quartile)), the team members' barrier
-    waits (median share of the team's wall time, per member), and what the copies did: their
-    thread counts at the end, whether one thread and the team's kernel with one member ended
-    bit-identical (Engine.one_member says they must), and the team's largest distance (d)
-    from one thread's positions (rounding at most: a sphere's force sum differs from one
-    thread's order only while partners from both members' rows touch it)."""
+    waits (median share of the team's wall time, per member), and what the copies did: the
+    threads that work in each engine at the end (Team.members), whether one thread and the
+    team's kernel with one member ended bit-identical (Engine.one_member says they must),
+    and the team's largest distance (d) from one thread's positions (rounding at most: a
+    sphere's force sum differs from one thread's order only while partners from both
+    members' rows touch it)."""
     import numpy as np
 
     threads = max(2, threads)
@@ -70,7 +71,8 @@ def team_gain(n: int, threads: int, skin: float, steps: int, rounds: int) -> dic
                     waits.append(spins / wall)
     end = {k: c.engine.positions() for k, c in copies.items()}
     out = {"rates": {k: steps / statistics.median(t) for k, t in times.items()},
-           "teams": {k: c.team for k, c in copies.items()}, "members": threads,
+           "teams": {k: int(c.engine.members[None]) for k, c in copies.items()},
+           "members": threads,
            "identical": bool(np.array_equal(end[COPIES[1]], end[COPIES[2]])),
            "team_dx": float(np.abs(end["team"] - end[COPIES[1]]).max())}
     for k in COPIES[1:]:

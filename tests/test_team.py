@@ -21,22 +21,20 @@ from taichi_shear.simulation import Simulation
 threads, runtime_threads, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
 squeeze = "squeeze" in sys.argv[4:]  # row capacity cut to the first build's need: later builds overflow
 # (from the lattice, whose rows are shortest at the start; the random placement's are longest)
+scene = {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
+         "seed": 5, "placement": "lattice"}
+if "flat" in sys.argv[4:]:  # 64 spheres bouncing off the flat wall at once (its reaction summed
+    # in the drift, Team.drift_shared); their onsets spread over a step
+    scene = {"kind": "binary", "partner": "flat_wall", "copies": 64, "speed": 1.0}
 p = Params.from_dict({
-    "scene": {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "init": "linear", "init_fluct": 0.1,
-              "seed": 5, "placement": "lattice"},
+    "scene": scene,
     "contact": {"e": 0.7},
     # one skin for both (auto gives one thread's lazy schedule a thicker one): the same builds
     "run": {"threads": threads, "progress": False, "steps": 3000, "skin": 0.02}}).validate()
-if "flat" in sys.argv[4:]:  # 64 spheres bouncing off the flat wall at once (its reaction summed
-    # in the drift, Team.drift_shared); their onsets spread over a step
-    p = Params.from_dict({
-        "scene": {"kind": "binary", "partner": "flat_wall", "copies": 64, "speed": 1.0},
-        "contact": {"e": 0.7},
-        "run": {"threads": threads, "progress": False, "steps": 3000, "skin": 0.02}}).validate()
 # every launch counts as lost to one thread ("losing"); the other cases test the team's own
 # arithmetic, which a busy test machine must not switch off half-way (run.team_watch off)
 losing = "losing" in sys.argv[4:]
-if "chunk16" in sys.argv[4:]:  # drift blocks of 16 spheres: 13 a share, taken by either member
+if "block16" in sys.argv[4:]:  # drift blocks of 16 spheres: 13 a share, taken by either member
     import taichi_shear.team as team
     team.DRIFT_BLOCK = 16
 p.run.team_watch = losing
@@ -99,8 +97,8 @@ def test_team_drift_in_small_blocks_matches_one_thread_and_is_deterministic(tmp_
     either member any run (Team.drift_shared): every sphere is still drifted once a step, and
     the flat walls' reactions, summed block by block, do not depend on who drifted what."""
     _, one = run(tmp_path, "one", 1, 1)
-    a_info, a = run(tmp_path, "a", 2, 2, "chunk16")
-    _, b = run(tmp_path, "b", 2, 2, "chunk16")
+    a_info, a = run(tmp_path, "a", 2, 2, "block16")
+    _, b = run(tmp_path, "b", 2, 2, "block16")
     assert a_info["team"] == 2 and a_info["steps"] == 3000
     assert_team_runs_agree(a, b, one)
 
@@ -110,8 +108,8 @@ def test_team_sums_the_flat_walls_reaction_block_by_block(tmp_path):
     wall's reaction (summed in the drift) is bit-identical run to run and equals one thread's
     to rounding, and every sphere bounced as with one thread."""
     one_info, one = run(tmp_path, "one", 1, 1, "flat")
-    a_info, a = run(tmp_path, "a", 2, 2, "flat", "chunk16")
-    _, b = run(tmp_path, "b", 2, 2, "flat", "chunk16")
+    a_info, a = run(tmp_path, "a", 2, 2, "flat", "block16")
+    _, b = run(tmp_path, "b", 2, 2, "flat", "block16")
     assert a_info["team"] == 2
     for k in ("x", "v", "wf"):
         assert np.array_equal(a[k], b[k]), k
