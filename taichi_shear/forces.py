@@ -101,18 +101,14 @@ class ForceAssembly:
 
     @ti.func
     def force_sum(self, i):
-        """(sphere i's summed force: frc, then the earlier members' spill buffers in order
-        where their bands reach i; whether every buffer is empty: a sum of 0 from buffers that
-        cancel is not)."""
+        """Sphere i's summed force: frc, then the earlier members' spill buffers in order where
+        their bands reach i."""
         f = self.frc[i]
-        empty = is_zero(f)
         if ti.static(self.team > 1):
             for k in ti.static(range(self.team - 1)):
                 if self.in_spill(k, i):
-                    fk = self.frc_extra[k, i]
-                    f += fk
-                    empty = empty & is_zero(fk)
-        return f, empty
+                    f += self.frc_extra[k, i]
+        return f
 
     @ti.func
     def in_spill(self, k, i):
@@ -131,13 +127,15 @@ class ForceAssembly:
     @ti.func
     def total_force(self, i):
         """Sphere i's summed force, emptying the spill buffers for the next step."""
-        f, _ = self.force_sum(i)
+        f = self.force_sum(i)
         self.clear_extra_forces(i)
         return f
 
     @ti.func
     def init_force(self, i):
-        """Start sphere i's force buffer with the flat-wall force (the first term of its sum)."""
+        """Start sphere i's force buffer with the flat-wall force (the first term of its sum);
+        its drift reads its buffers from here on (``calm``)."""
+        self.calm[i] = ti.cast(0, ti.i8)
         vy = self.dashpot_velocity(i)[1]
         self.frc[i] = ti.Vector([0.0, self.flat_wall_force(self.x[i][1], vy), 0.0], dt=self.dtype)
 
@@ -155,8 +153,9 @@ class ForceAssembly:
     def pair_force(self, i, j, xi, react: ti.template(), t):
         """Contact force on flowing sphere i (position xi) from sphere j; zero when they do not
         touch.  With ``react`` (half list) f is also added to sphere i's buffer and -f to a
-        flowing j's (team member t's buffers).  Velocities are read only for a contact (most
-        listed pairs do not touch)."""
+        flowing j's (team member t's buffers).  A contact makes both spheres not calm (a
+        flowing j).  Velocities are read only for a contact (most listed pairs do not
+        touch)."""
         f = ti.Vector([0.0, 0.0, 0.0], dt=self.dtype)
         xj = self.x[j]
         d = self.pair_displacement(xi, xj, t)
@@ -171,13 +170,22 @@ class ForceAssembly:
             vn = self.relative_velocity(self.dashpot_velocity(i), self.dashpot_velocity(j),
                                         xi, xj).dot(nij)
             f = normal_force(delta, vn, self.kn, gamma) * nij
+            self.stir(i)
             if j >= self.n_flow:  # a wall sphere: its wall takes -f (time-summed for stresses)
                 self.wall_add(t, self.wall_of[j - self.n_flow], -f)
             if ti.static(react):
                 self.force_add(t, i, f)
                 if j < self.n_flow:
+                    self.stir(j)
                     self.force_add(t, j, -f)
         return f
+
+    @ti.func
+    def stir(self, i):
+        """Flowing sphere i takes a contact force: its next drift reads its buffers (``calm``).
+        In a team two members may both write the same 0 (a member's pair and a spill)."""
+        if self.calm[i] != 0:
+            self.calm[i] = ti.cast(0, ti.i8)
 
     @ti.func
     def row_force_full(self, i):

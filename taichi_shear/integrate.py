@@ -38,21 +38,26 @@ class Integrator:
         Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
         and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
         the full update gives it), tested with one branch; the rest take :meth:`drift_busy`.
-        ``quiet`` says which it was (the free flight of freeflight.py leaves a quiet sphere
-        alone until something can change that)."""
-        v, a = self.v[i], self.acc[i]
-        f, empty = self.force_sum(i)
+        Whether it has a force or an acceleration is its ``calm`` flag (one byte, kept by
+        :meth:`drift_busy` and the contacts), so a quiet sphere's drift reads x, v and that
+        byte, not its 48 bytes of force and acceleration: the drift streams every sphere
+        through memory each step, and at N = 200,000 a step-by-step step ran 1.26-1.30x faster
+        so (docs/benchmarks.md, session 19).  A flag of 0 on a sphere with neither (after a
+        load) only sends it down the full update, which gives it the same values.  ``quiet``
+        says which path it took (the free flight of freeflight.py leaves a quiet sphere alone
+        until something can change that)."""
+        v = self.v[i]
         dt = self.coef[None].dt
         x = self.x[i] + self.step_of(v)
-        quiet = (empty & is_zero(a) & self.in_quiet_region(x)
+        quiet = ((self.calm[i] != 0) & self.in_quiet_region(x)
                  & (v.norm_sqr() * dt * dt <= self.half_skin * self.half_skin))
         if ti.static(self.quiet_path):
             if quiet:
                 self.x[i] = x
             else:
-                x, v = self.drift_busy(i, kick, t, sink, v, a, f)
+                x, v = self.drift_busy(i, kick, t, sink, v)
         else:  # every sphere by the full update (QUIET_PATH off: the tests' reference)
-            x, v = self.drift_busy(i, kick, t, sink, v, a, f)
+            x, v = self.drift_busy(i, kick, t, sink, v)
             quiet = False
         return x, v, quiet
 
@@ -73,9 +78,13 @@ class Integrator:
         return ti.floor(x * self.inv_quantum + 0.5) * self.quantum
 
     @ti.func
-    def drift_busy(self, i, kick, t, sink, v, a, f):
-        """:meth:`drift_flowing` of a sphere that is not quiet, from its loaded v, acc and summed
-        force f; writes a field only where its value changes.  Returns the new (x, v)."""
+    def drift_busy(self, i, kick, t, sink, v):
+        """:meth:`drift_flowing` of a sphere that is not quiet, from its loaded half-step
+        velocity v; writes a field only where its value changes, and the sphere's ``calm``
+        flag: 1 when it leaves with no acceleration and no force started (the flat walls').
+        Returns the new (x, v)."""
+        a = self.acc[i]
+        f = self.force_sum(i)
         self.clear_extra_forces(i)
         if kick:
             a_new = f * self.inv_mass
@@ -93,6 +102,9 @@ class Integrator:
         f_start = ti.Vector([0.0, fw[0] + fw[1], 0.0], dt=self.dtype)
         if any_differ(f_start, self.frc[i]):
             self.frc[i] = f_start
+        calm = ti.cast(is_zero(a) & is_zero(f_start), ti.i8)
+        if calm != self.calm[i]:
+            self.calm[i] = calm
         return x, v
 
     @ti.func

@@ -3,10 +3,10 @@ spheres, the last good copy and its restore, the wall sums, the guards' status, 
 and out as NumPy arrays.
 
 Fields: x, v (n_all, 3; flowing spheres first, then wall spheres), acc and frc (n_flow, 3),
-their last good copies, ``steps``, ``status`` / ``err_index`` / ``err_value`` (the first guard
-that fired), ``wall_force`` (the force of the flowing spheres on each wall, summed over every
-step since the driver's :meth:`EngineState.reset_wall_sums`) and ``wall_of`` (each wall
-sphere's wall).
+their last good copies, ``calm`` (n_flow: 1 where frc and acc are known to be zero),
+``steps``, ``status`` / ``err_index`` / ``err_value`` (the first guard that fired),
+``wall_force`` (the force of the flowing spheres on each wall, summed over every step since the
+driver's :meth:`EngineState.reset_wall_sums`) and ``wall_of`` (each wall sphere's wall).
 """
 
 import numpy as np
@@ -66,6 +66,10 @@ class EngineState:
         self.v = reuse.vector(3, dtype, n)
         self.acc = reuse.vector(3, dtype, max(1, self.n_flow))
         self.frc = reuse.vector(3, dtype, max(1, self.n_flow))
+        # 1: flowing sphere i has no force and no acceleration (frc, acc and every spill buffer
+        # exactly zero), so its drift need not read them (Integrator.drift_one); 0: it may have
+        # (the safe value: a new field, and every load from the host)
+        self.calm = reuse.field(ti.i8, max(1, self.n_flow))
         # copy of the state at the start of the current launch (the "last good" state)
         self.x_good = reuse.vector(3, dtype, n)
         self.v_good = reuse.vector(3, dtype, n)
@@ -175,6 +179,7 @@ class EngineState:
         self.v.from_numpy(_padded(v, self.v.shape[0], self.dtype))
         if acc is not None:
             self.acc.from_numpy(_padded(acc, self.acc.shape[0], self.dtype))
+        self.calm.fill(0)  # the forces and accelerations are the host's now
 
     @ti.kernel
     def _copy_vectors(self, src: ti.template(), n: ti.i32, out: ti.types.ndarray()):
