@@ -182,10 +182,12 @@ class ForceAssembly:
 
     @ti.func
     def stir(self, i):
-        """Flowing sphere i takes a contact force: its next drift reads its buffers (``calm``).
-        In a team two members may both write the same 0 (a member's pair and a spill)."""
-        if self.calm[i] != 0:
-            self.calm[i] = ti.cast(0, ti.i8)
+        """Flowing sphere i takes a contact force: its next drift reads its buffers (``calm``;
+        the lazy schedule keeps no flags: Integrator.is_calm).  In a team two members may both
+        write the same 0 (a member's pair and a spill)."""
+        if ti.static(not self.lazy):
+            if self.calm[i] != 0:
+                self.calm[i] = ti.cast(0, ti.i8)
 
     @ti.func
     def row_force_full(self, i):

@@ -49,7 +49,7 @@ class Integrator:
         v = self.v[i]
         dt = self.coef[None].dt
         x = self.x[i] + self.step_of(v)
-        quiet = ((self.calm[i] != 0) & self.in_quiet_region(x)
+        quiet = (self.is_calm(i) & self.in_quiet_region(x)
                  & (v.norm_sqr() * dt * dt <= self.half_skin * self.half_skin))
         if ti.static(self.quiet_path):
             if quiet:
@@ -81,7 +81,8 @@ class Integrator:
     def drift_busy(self, i, kick, t, sink, v):
         """:meth:`drift_flowing` of a sphere that is not quiet, from its loaded half-step
         velocity v; writes a field only where its value changes, and the sphere's ``calm``
-        flag: 1 when it leaves with no acceleration and no force started (the flat walls').
+        flag (not in the lazy schedule: :meth:`is_calm`): 1 when it leaves with no
+        acceleration and no force started (the flat walls').
         Returns the new (x, v)."""
         a = self.acc[i]
         f = self.force_sum(i)
@@ -102,10 +103,25 @@ class Integrator:
         f_start = ti.Vector([0.0, fw[0] + fw[1], 0.0], dt=self.dtype)
         if any_differ(f_start, self.frc[i]):
             self.frc[i] = f_start
-        calm = ti.cast(is_zero(a) & is_zero(f_start), ti.i8)
-        if calm != self.calm[i]:
-            self.calm[i] = calm
+        if ti.static(not self.lazy):
+            calm = ti.cast(is_zero(a) & is_zero(f_start), ti.i8)
+            if calm != self.calm[i]:
+                self.calm[i] = calm
         return x, v
+
+    @ti.func
+    def is_calm(self, i):
+        """Whether flowing sphere i has no force and no acceleration: its ``calm`` flag; in the
+        free flight's lazy schedule (Engine.lazy: one thread, frc the only buffer) the two
+        vectors themselves.  That schedule drifts only its active spheres, nearly all in
+        contact, so it reads their force and acceleration anyway, and keeping the flags cost
+        it 2-4 % at N = 200,000 (docs/benchmarks.md, session 19): it keeps none."""
+        calm = False
+        if ti.static(self.lazy):
+            calm = is_zero(self.frc[i]) & is_zero(self.acc[i])
+        else:
+            calm = self.calm[i] != 0
+        return calm
 
     @ti.func
     def in_quiet_region(self, x):

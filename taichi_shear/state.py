@@ -66,10 +66,6 @@ class EngineState:
         self.v = reuse.vector(3, dtype, n)
         self.acc = reuse.vector(3, dtype, max(1, self.n_flow))
         self.frc = reuse.vector(3, dtype, max(1, self.n_flow))
-        # 1: flowing sphere i has no force and no acceleration (frc, acc and every spill buffer
-        # exactly zero), so its drift need not read them (Integrator.drift_one); 0: it may have
-        # (the safe value: a new field, and every load from the host)
-        self.calm = reuse.field(ti.i8, max(1, self.n_flow))
         # copy of the state at the start of the current launch (the "last good" state)
         self.x_good = reuse.vector(3, dtype, n)
         self.v_good = reuse.vector(3, dtype, n)
@@ -88,6 +84,12 @@ class EngineState:
         self.err_index = reuse.field(ti.i32, ())
         self.err_value = reuse.field(ti.f64, ())
         self.steps = reuse.field(ti.i64, ())
+        # 1: flowing sphere i has no force and no acceleration (frc, acc and every spill buffer
+        # exactly zero), so its drift need not read them (Integrator.drift_one); 0: it may have
+        # (the safe value: a new field, and every load from the host).  Allocated after the
+        # others, which keep their places in memory (placed after frc, the free flight, which
+        # keeps no flags, ran 3-7 % slower at N = 200,000; here within 1-4 %, the noise)
+        self.calm = reuse.field(ti.i8, max(1, self.n_flow))
 
     def _alloc_coefficients(self, dtype, gamma_pp: float, gamma_wall: float) -> None:
         """The coefficients that change with the restitution e, read by the kernels at run

@@ -1,8 +1,9 @@
 """The drift's ``calm`` flag (Integrator.drift_one): a sphere marked calm has no force and no
-acceleration, so its drift may skip reading them.  Checked on every schedule that drifts
-sphere by sphere: after collisions, flat-wall contacts and wraps, every calm sphere's force
-buffer, spill buffers and acceleration are exactly zero, and most spheres are calm (the flag is
-used).  That the shortcut changes no trajectory is tests/test_list_age.py's quiet-path test."""
+acceleration, so its drift may skip reading them.  Checked on every schedule that keeps the
+flags (all but the free flight's lazy one, which reads the vectors: Integrator.is_calm):
+after collisions, flat-wall contacts and wraps, every calm sphere's force buffer, spill
+buffers and acceleration are exactly zero, and most spheres are calm (the flag is used).
+That the shortcut changes no trajectory is tests/test_list_age.py's quiet-path test."""
 
 import numpy as np
 import pytest
@@ -14,7 +15,6 @@ from taichi_shear import forces as F
 SMALL = {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "seed": 1, "init": "linear",
          "init_fluct": 0.1}
 SCHEDULES = {  # run section: the schedule it gives the engine
-    "free flight (one thread)": {"free_flight": True},
     "step by step (one thread)": {"free_flight": False},
     "team of two": {"threads": 2, "team_watch": False},
     "parallel mode": {"mode": "parallel"},
