@@ -41,11 +41,11 @@ class Integrator:
         Whether it has a force or an acceleration is its ``calm`` flag (one byte, kept by
         :meth:`drift_busy` and the contacts), so a quiet sphere's drift reads x, v and that
         byte, not its 48 bytes of force and acceleration: the drift streams every sphere
-        through memory each step, and at N = 200,000 a step-by-step step ran 1.26-1.30x faster
-        so (docs/benchmarks.md, session 19).  A flag of 0 on a sphere with neither (after a
-        load) only sends it down the full update, which gives it the same values.  ``quiet``
-        says which path it took (the free flight of freeflight.py leaves a quiet sphere alone
-        until something can change that)."""
+        through memory each step, and the step-by-step schedule ran 1.2-1.37x faster so, from
+        the paper's cell to N = 10^6 (docs/benchmarks.md, session 19).  A flag of 0 on a
+        sphere with neither (after a load) only sends it down the full update, which gives it
+        the same values.  ``quiet`` says which path it took (the free flight of freeflight.py
+        leaves a quiet sphere alone until something can change that)."""
         v = self.v[i]
         dt = self.coef[None].dt
         x = self.x[i] + self.step_of(v)
