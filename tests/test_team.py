@@ -173,6 +173,7 @@ def test_team_handles_a_list_overflow(tmp_path):
 SHARES = r"""
 import json, sys
 import numpy as np
+from taichi_shear.ordering import STALE_TRAVEL
 from taichi_shear.params import Params
 from taichi_shear.simulation import Simulation
 
@@ -193,8 +194,15 @@ def shares():
 
 team_build = shares()
 e.rebuild()  # the serial build of the whole list (share_pairs)
-print(json.dumps({"team": team_build, "serial": shares(), "n_flow": e.n_flow,
-                  "builds": int(e.nl.builds[None])}))
+serial_build = shares()
+builds = int(e.nl.builds[None])
+e.list_travel[None] = STALE_TRAVEL  # the next step's drift makes the team build (member_rebuild)
+sim.run(1)
+assert int(e.nl.builds[None]) == builds + 1
+team_now = shares()
+e.rebuild()  # the serial build of the same positions
+print(json.dumps({"team": team_build, "serial": serial_build, "n_flow": e.n_flow,
+                  "builds": builds, "team_now": team_now, "serial_now": shares()}))
 """
 
 
@@ -202,7 +210,7 @@ def test_team_members_own_the_rows_of_their_spheres(tmp_path):
     """Each member's pairs are the rows of its half of the spheres, it adds their forces to its
     own spheres' buffer and to its spill buffer only for partners past its half's end: checked
     against the listed pairs in NumPy, after a build by the team and after the serial build of
-    the same state (the two ways the shares are set)."""
+    the same state (the two ways the shares are set), which list the same pairs."""
     r = subprocess.run([sys.executable, "-c", SHARES], capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stderr
@@ -223,6 +231,9 @@ def test_team_members_own_the_rows_of_their_spheres(tmp_path):
         # member 1's pairs never reach back into member 0's spheres
         assert np.all(pj[pi >= half] > pi[pi >= half])
     assert got["team"]["spill"] == got["serial"]["spill"]
+    # the team's build (each member builds its own rows, with the full stencil) lists the same
+    # pairs in the same order as the serial build of the same positions (the half stencil)
+    assert got["team_now"] == got["serial_now"]
 
 
 GAIN = r"""
