@@ -114,8 +114,8 @@ class Integrator:
         """Whether flowing sphere i has no force and no acceleration: its ``calm`` flag; in the
         free flight's lazy schedule (Engine.lazy: one thread, frc the only buffer) the two
         vectors themselves.  That schedule drifts only its active spheres, nearly all in
-        contact, so it reads their force and acceleration anyway, and keeping the flags cost
-        it 2-4 % at N = 200,000 (docs/benchmarks.md, session 19): it keeps none."""
+        contact, so it reads their force and acceleration anyway: a flag would save it no
+        read and add a load and a store a drift and a contact, so it keeps none."""
         calm = False
         if ti.static(self.lazy):
             calm = is_zero(self.frc[i]) & is_zero(self.acc[i])

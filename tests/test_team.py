@@ -210,7 +210,8 @@ def test_team_members_own_the_rows_of_their_spheres(tmp_path):
     """Each member's pairs are the rows of its half of the spheres, it adds their forces to its
     own spheres' buffer and to its spill buffer only for partners past its half's end: checked
     against the listed pairs in NumPy, after a build by the team and after the serial build of
-    the same state (the two ways the shares are set), which list the same pairs."""
+    the same state (the two ways the shares are set); and a build by the team lists the same
+    pairs, in the same order, as the serial build of the same positions."""
     r = subprocess.run([sys.executable, "-c", SHARES], capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, r.stderr
