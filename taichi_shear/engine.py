@@ -188,12 +188,14 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         flattens its own rows (at the offset of the rows before them), and the pairs are
         shared out again.  The same list as rebuild_body, in the same order."""
         if t == 0:
-            self.bin_spheres()
+            self.bin_spheres(True)
         gen = self.barrier(gen, BINNED, t)
-        n = 0
+        n, longest = 0, 0
         for i in range(lo, hi):
-            self.nl.build_row(i, self.x, self.box, self.member_shift(t))
-            n += self.nl.count[i]
+            row = self.nl.build_row(i, self.x, self.box, self.member_shift(t))
+            longest = ti.max(longest, row)
+            n += ti.min(row, self.row_capacity)
+        self.nl.note_row(longest)
         self.member_rows[t] = n
         self.set_reach(t)
         gen = self.barrier(gen, ROWS, t)
@@ -213,8 +215,9 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
                 self.set_shift(t, step0 + s + 1)
                 if ti.static(self.team > 1):
                     w2 = self.drift_shared(t, s > 0)
+                    dt = self.coef[None].dt
                     for i in range(self.n_flow + wlo, self.n_flow + whi):
-                        w2 = ti.max(w2, self.drift_wall(i, t))
+                        w2 = ti.max(w2, self.drift_wall(i, t, dt))
                     self.wmax_member[t] = ti.cast(w2, ti.f64)
                 else:
                     self.wmax_member[t] = self.drift_range(lo, hi, self.n_flow + wlo,
@@ -301,9 +304,9 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         for i in range(self.n_all):
             d2 = 0.0
             if i < self.n_flow:
-                d2 = ti.cast(self.drift_flowing(i, kick != 0, 0, 0), ti.f64)
+                d2 = ti.cast(self.drift_flowing(i, kick != 0, 0, 0, self.coef[None].dt), ti.f64)
             else:
-                d2 = ti.cast(self.drift_wall(i, 0), ti.f64)
+                d2 = ti.cast(self.drift_wall(i, 0, self.coef[None].dt), ti.f64)
             ti.atomic_max(w2, d2)
         return self.age_list(w2)
 

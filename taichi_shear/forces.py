@@ -80,12 +80,12 @@ class ForceAssembly:
         pairs), else the team's sum ``sink`` (member ``sink``'s pairs, or a drift block's:
         :meth:`Team.block_sink`), added to wall_force in sink order at the launch's end."""
         if ti.static(self.team == 1):
-            self.wall_force[w] += ti.cast(f, ti.f64)
-        else:
+            self.wall_force[w] += ti.cast(f, ti.f64)  # atomic: the parallel mode's loops share it
+        else:  # one member writes each sum: a plain add (``+=`` is a locked one in a team)
             if sink == 0:
-                self.wall_force[w] += ti.cast(f, ti.f64)
+                self.wall_force[w] = self.wall_force[w] + ti.cast(f, ti.f64)
             else:
-                self.wall_extra[sink - 1, w] += ti.cast(f, ti.f64)
+                self.wall_extra[sink - 1, w] = self.wall_extra[sink - 1, w] + ti.cast(f, ti.f64)
 
     @ti.func
     def force_add(self, t, i, f):
@@ -93,11 +93,11 @@ class ForceAssembly:
         sphere is, with one thread), else member t's spill buffer."""
         if ti.static(self.team == 1):
             self.frc[i] += f
-        else:
+        else:  # only member t writes these slots while the forces are summed: plain adds
             if i < self.own_hi[t]:
-                self.frc[i] += f
+                self.frc[i] = self.frc[i] + f
             else:
-                self.frc_extra[t, i] += f
+                self.frc_extra[t, i] = self.frc_extra[t, i] + f
 
     @ti.func
     def force_sum(self, i):
@@ -199,13 +199,12 @@ class ForceAssembly:
         self.frc[i] = f
 
     @ti.func
-    def listed_pair_force(self, p, t):
+    def listed_pair_force(self, p, t, c):
         """The force of listed pair p (half list, team member t's buffers), skipped while the
         pair provably cannot touch: its separation at its last check, less the closing travel
         since (neighbors.closing_step), is still above contact.  Contact forces of the pairs
         that are checked are the same as without the skip, and a skipped pair's force is
         zero, so the trajectory is bit for bit the same."""
-        c = self.closing[None]
         if ti.static(not self.pair_skip) or c >= self.nl.pair_arm[p]:
             i, j = self.nl.pair_i[p], self.nl.pair_j[p]
             xi = self.x[i]
@@ -221,8 +220,9 @@ class ForceAssembly:
         thread, every force into frc (with a team, member 0 owns every slot meanwhile)."""
         if ti.static(self.team > 1):
             self.own_hi[0] = self.n_flow
+        c = self.closing[None]
         for p in range(self.nl.n_pairs[None]):
-            self.listed_pair_force(p, 0)
+            self.listed_pair_force(p, 0, c)
         if ti.static(self.team > 1):
             self.own_hi[0] = self.share(0, self.n_flow)[1]
 
@@ -230,5 +230,6 @@ class ForceAssembly:
     def forces_member(self, t):
         """Team member t's run of the pairs: the rows of its share of the spheres (frc, and
         its spill buffer for partners past its share)."""
+        c = self.closing[None]
         for p in range(self.pair_lo[t], self.pair_lo[t + 1]):
-            self.listed_pair_force(p, t)
+            self.listed_pair_force(p, t, c)

@@ -293,7 +293,7 @@ class FreeFlight:
                 self.ff_unschedule(i)
                 self.ff_catch_up(i, step - 1)
                 if i >= self.n_flow:
-                    self.drift_wall(i, 0)
+                    self.drift_wall(i, 0, self.coef[None].dt)
                     self.ff_anchor[i] = step
                     self.ff_schedule(i, step + self.ff_exit(self.x[i], self.step_of(self.v[i]),
                                                             True))
@@ -362,7 +362,7 @@ class FreeFlight:
         self.ff_stat[4] += self.ff_n[0]
         for k in range(self.ff_n[0]):
             i = self.act[k]
-            x, v, quiet = self.drift_one(i, kick, 0, 0)
+            x, v, quiet = self.drift_one(i, kick, 0, 0, self.coef[None].dt)
             dev2 = ti.cast(self.flow_deviation2(x, v), ti.f64)
             w2 = ti.max(w2, dev2)
             if quiet:

@@ -18,17 +18,17 @@ class Integrator:
         """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m."""
         a = self.total_force(i) * self.inv_mass
         self.acc[i] = a
-        self.v[i] += self.coef[None].half_dt * a
+        self.v[i] = self.v[i] + self.coef[None].half_dt * a  # a plain store: see below
 
     @ti.func
-    def drift_flowing(self, i, kick, t, sink):
+    def drift_flowing(self, i, kick, t, sink, dt):
         """:meth:`drift_one` of flowing sphere i; returns |v - u_ref(y)|^2 (V^2) for
         :meth:`age_list`."""
-        x, v, _ = self.drift_one(i, kick, t, sink)
+        x, v, _ = self.drift_one(i, kick, t, sink, dt)
         return self.flow_deviation2(x, v)
 
     @ti.func
-    def drift_one(self, i, kick, t, sink):
+    def drift_one(self, i, kick, t, sink, dt):
         """Flowing sphere i: optionally the kick closing the previous step (from its summed force),
         then the first half-kick and drift of the next, the guards, and its force buffer started
         with the flat-wall force at the new position.  One pass over memory for both halves.
@@ -47,8 +47,7 @@ class Integrator:
         the same values.  ``quiet`` says which path it took (the free flight of freeflight.py
         leaves a quiet sphere alone until something can change that)."""
         v = self.v[i]
-        dt = self.coef[None].dt
-        x = self.x[i] + self.step_of(v)
+        x = self.x[i] + self.step_by(v, dt)
         quiet = (self.is_calm(i) & self.in_quiet_region(x)
                  & (v.norm_sqr() * dt * dt <= self.half_skin * self.half_skin))
         if ti.static(self.quiet_path):
@@ -66,7 +65,12 @@ class Integrator:
         """One drift's displacement dt v (d), on the position grid when positions are quantised
         (``quantum``, freeflight.position_quantum): then x + step_of(v) is exact, and n drifts
         of a sphere in free flight land where x + n step_of(v) does, bit for bit."""
-        d = self.coef[None].dt * v
+        return self.step_by(v, self.coef[None].dt)
+
+    @ti.func
+    def step_by(self, v, dt):
+        """:meth:`step_of` with the time step dt (d/V) read by the caller."""
+        d = dt * v
         if ti.static(self.quantize):
             d = self.on_grid(d)
         return d
@@ -145,10 +149,10 @@ class Integrator:
         return ok
 
     @ti.func
-    def drift_wall(self, i, t):
+    def drift_wall(self, i, t, dt):
         """Wall sphere i moves rigidly with its wall; returns |v - u_ref(y)|^2 (V^2)."""
         v = self.v[i]
-        x, _ = self.wrap_state(self.x[i] + self.step_of(v), v, t)
+        x, _ = self.wrap_state(self.x[i] + self.step_by(v, dt), v, t)
         self.x[i] = x
         return self.flow_deviation2(x, v)
 
@@ -165,8 +169,9 @@ class Integrator:
         mode; ``kick``: close the previous step first).  Returns the largest |v - u_ref(y)|^2
         (V^2, f64) for :meth:`age_list`."""
         w2 = ti.cast(0.0, self.dtype)
+        dt = self.coef[None].dt
         for i in range(lo, hi):
-            w2 = ti.max(w2, self.drift_flowing(i, kick, t, t))
+            w2 = ti.max(w2, self.drift_flowing(i, kick, t, t, dt))
         for i in range(wlo, whi):
-            w2 = ti.max(w2, self.drift_wall(i, t))
+            w2 = ti.max(w2, self.drift_wall(i, t, dt))
         return ti.cast(w2, ti.f64)

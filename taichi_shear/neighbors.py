@@ -134,11 +134,17 @@ class NeighborList:
         return (cx * self.dims[1] + cy) * self.dims[2] + cz
 
     @ti.func
-    def count_one(self, i, x):
+    def count_one(self, i, x, alone: ti.template()):
+        """Bin sphere i at x: its cell, and one more in that cell's count (``alone``: one
+        thread bins, inside a team's parallel kernel, where an atomic add stays a locked
+        instruction: a plain add)."""
         c = self.cell_coords(x)
         cell = self.cell_index(c[0], c[1], c[2])
         self.cell_of[i] = cell
-        ti.atomic_add(self.cell_count[cell], 1)
+        if ti.static(alone):
+            self.cell_count[cell] = self.cell_count[cell] + 1
+        else:
+            ti.atomic_add(self.cell_count[cell], 1)
 
     @ti.func
     def prefix_sum(self):
@@ -151,9 +157,16 @@ class NeighborList:
         self.cell_start[self.ncell] = total
 
     @ti.func
-    def scatter_one(self, i):
+    def scatter_one(self, i, alone: ti.template()):
+        """Sphere i into its cell's next slot of by_cell (``alone``: as in count_one)."""
         cell = self.cell_of[i]
-        self.by_cell[self.cell_start[cell] + ti.atomic_add(self.cell_count[cell], 1)] = i
+        k = 0
+        if ti.static(alone):
+            k = self.cell_count[cell]
+            self.cell_count[cell] = k + 1
+        else:
+            k = ti.atomic_add(self.cell_count[cell], 1)
+        self.by_cell[self.cell_start[cell] + k] = i
 
     # ------------------------------------------------------------------ rows
     @ti.func
@@ -279,7 +292,9 @@ class NeighborList:
     def build_row(self, i, xs: ti.template(), box, shift):
         """Fill row i with every sphere within r_list of sphere i (the 27 cells around it, as
         one contiguous range per (x, y) column when the z neighbours do not wrap); ``shift``:
-        a sliding box's image offset."""
+        a sliding box's image offset.  Returns the row's length before the capacity cut,
+        for the caller's :meth:`note_row` (a team's member notes its longest row once: one
+        locked instruction a row cost it ~1.4 % of its time at N = 200,000)."""
         ci = self.cell_coords(xs[i])
         n = 0
         nz = self.dims[2]
@@ -306,6 +321,11 @@ class NeighborList:
                             n = self.scan_range(i, self.cell_start[c], self.cell_start[c + 1],
                                                 n, xs, box, shift)
         self.count[i] = ti.min(n, self.row_capacity)
+        return n
+
+    @ti.func
+    def note_row(self, n):
+        """A row of n partners was built (more than row_capacity: the list overflowed)."""
         ti.atomic_max(self.need_row[None], n)
 
     @ti.func
@@ -417,12 +437,12 @@ class ListLifecycle:
     def rebuild_body(self):
         """Bin every sphere and rebuild every row (serial inside a serial kernel; as parallel
         top-level loops when called directly from a kernel)."""
-        self.bin_spheres()
+        self.bin_spheres(False)
         if ti.static(self.mode == "serial" and not self.sliding):
             self.nl.build_rows_half(self.x, self.box, self.member_shift(0))
         else:
             for i in range(self.n_flow):
-                self.nl.build_row(i, self.x, self.box, self.member_shift(0))
+                self.nl.note_row(self.nl.build_row(i, self.x, self.box, self.member_shift(0)))
         if self.nl.overflowed_ti():
             self.status[None] = OVERFLOW
         elif ti.static(self.mode == "serial"):
@@ -430,8 +450,9 @@ class ListLifecycle:
             self.share_pairs()
 
     @ti.func
-    def bin_spheres(self):
-        """Start a list build: reset the list's age and bin every sphere into its cell."""
+    def bin_spheres(self, alone: ti.template()):
+        """Start a list build: reset the list's age and bin every sphere into its cell
+        (``alone``: one member of a team bins them all, with plain adds: count_one)."""
         self.nl.reset_needs()
         self.since_build[None] = 0
         self.list_travel[None] = 0.0
@@ -439,11 +460,11 @@ class ListLifecycle:
         for c in range(self.nl.ncell):
             self.nl.cell_count[c] = 0
         for i in range(self.n_all):
-            self.nl.count_one(i, self.x[i])
+            self.nl.count_one(i, self.x[i], alone)
         for _ in range(1):  # one thread (a single iteration), also inside a parallel kernel
             self.nl.prefix_sum()
         for i in range(self.n_all):
-            self.nl.scatter_one(i)
+            self.nl.scatter_one(i, alone)
 
     def listed_pairs(self) -> tuple[np.ndarray, np.ndarray]:
         """(i, j) of the neighbour list, each flowing pair once plus the wall partners, as

@@ -110,6 +110,7 @@ class Team:
         block's own wall sum (:meth:`block_sink`), so the sums do not depend on it either."""
         w2 = ti.cast(0.0, self.dtype)
         m = self.members[None]
+        dt = self.coef[None].dt
         for k in range(m):
             u = (t + k) % m
             lo, hi = self.share(u, self.n_flow)
@@ -118,7 +119,7 @@ class Team:
                 for b in range(c[0] // DRIFT_BLOCK, c[1] // DRIFT_BLOCK):
                     sink = self.block_sink(u, b)
                     for i in range(lo + b * DRIFT_BLOCK, ti.min(lo + (b + 1) * DRIFT_BLOCK, hi)):
-                        w2 = ti.max(w2, self.drift_flowing(i, kick, t, sink))
+                        w2 = ti.max(w2, self.drift_flowing(i, kick, t, sink, dt))
                 c = self.take_blocks(u, hi - lo, m)
         return w2
 

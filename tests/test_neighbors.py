@@ -72,7 +72,7 @@ def _rows_from_the_full_stencil(e: ti.template()):
     flowing sphere scans all 27 cells around it (NeighborList.build_row)."""
     ti.loop_config(serialize=True)
     for _ in range(1):
-        e.bin_spheres()
+        e.bin_spheres(False)
         for i in range(e.n_flow):
             e.nl.build_row(i, e.x, e.box, e.member_shift(0))
 
