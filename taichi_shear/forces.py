@@ -202,7 +202,8 @@ class ForceAssembly:
     def listed_pair_force(self, p, t, c):
         """The force of listed pair p (half list, team member t's buffers), skipped while the
         pair provably cannot touch: its separation at its last check, less the closing travel
-        since (neighbors.closing_step), is still above contact.  Contact forces of the pairs
+        since (neighbors.closing_step; ``c``, the sum ``closing`` read before the loop over the
+        pairs, as drift_one's dt), is still above contact.  Contact forces of the pairs
         that are checked are the same as without the skip, and a skipped pair's force is
         zero, so the trajectory is bit for bit the same."""
         if ti.static(not self.pair_skip) or c >= self.nl.pair_arm[p]:

@@ -15,10 +15,14 @@ class Integrator:
 
     @ti.func
     def kick_one(self, i):
-        """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m."""
+        """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m.
+        Written as a load and a store, not ``+=``: only i's own member kicks it, and in a
+        team's parallel kernel ``+=`` on a field is an atomic add (three locked
+        compare-and-swaps a sphere, ~5 % of the team's time in launches of 50 steps at
+        N = 200,000)."""
         a = self.total_force(i) * self.inv_mass
         self.acc[i] = a
-        self.v[i] = self.v[i] + self.coef[None].half_dt * a  # a plain store: see below
+        self.v[i] = self.v[i] + self.coef[None].half_dt * a
 
     @ti.func
     def drift_flowing(self, i, kick, t, sink, dt):
@@ -33,7 +37,10 @@ class Integrator:
         then the first half-kick and drift of the next, the guards, and its force buffer started
         with the flat-wall force at the new position.  One pass over memory for both halves.
         t: the team member doing it; sink: the wall sums that take the flat walls' reaction
-        (ForceAssembly.wall_add).  Returns (x, v, quiet) after the drift.
+        (ForceAssembly.wall_add); dt: the time step (d/V), read by the caller before its loop
+        over the spheres (a field read inside the loop is read again every sphere in a team's
+        parallel kernel, with the pointers to every field: the team's drift of a quiet sphere
+        then took more instructions than one thread's).  Returns (x, v, quiet) after the drift.
 
         Most spheres touch nothing most of the time: no force, no acceleration, inside the cell
         and away from the flat walls.  Such a quiet sphere only moves (x += dt v: the same values
