@@ -251,7 +251,9 @@ class RunParams:
     threads: int = spec(1, int, lo=1, hi=1024,
                         doc="CPU threads: a team in the serial mode's kernel, or parallel loops; "
                             "either steps every sphere (no free flight), so one thread, the "
-                            "default, ran fastest on every CPU cell measured (docs/benchmarks.md)")
+                            "default, ran fastest on every CPU cell where the free flight runs; "
+                            "on a sliding (Lees-Edwards) box, where it does not, a team of 2 "
+                            "ran 1.7x one thread (docs/benchmarks.md)")
     team_watch: bool = spec(True, bool,
                             doc="a team that waits at its barriers longer than one thread would "
                                 "take goes on with one thread (off: it runs on, so runs at one "
