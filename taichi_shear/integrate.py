@@ -18,7 +18,7 @@ class Integrator:
         """Second half-kick of flowing sphere i from its summed force: v <- v + dt/2 F/m.
         Written as a load and a store, not ``+=``: only i's own member kicks it, and in a
         team's parallel kernel ``+=`` on a field is an atomic add (three locked
-        compare-and-swaps a sphere, ~5 % of the team's time in launches of 50 steps at
+        compare-and-swaps a sphere, ~4 % of the team's time in launches of 50 steps at
         N = 200,000)."""
         a = self.total_force(i) * self.inv_mass
         self.acc[i] = a
