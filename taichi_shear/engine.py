@@ -192,9 +192,9 @@ class Engine(EngineState, SphereOrder, EngineSpace, ForceAssembly, Integrator, L
         gen = self.barrier(gen, BINNED, t)
         n, longest = 0, 0
         for i in range(lo, hi):
-            row = self.nl.build_row(i, self.x, self.box, self.member_shift(t))
-            longest = ti.max(longest, row)
-            n += ti.min(row, self.row_capacity)
+            longest = ti.max(longest, self.nl.build_row(i, self.x, self.box,
+                                                         self.member_shift(t)))
+            n += self.nl.count[i]
         self.nl.note_row(longest)
         self.member_rows[t] = n
         self.set_reach(t)
