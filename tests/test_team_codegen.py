@@ -45,27 +45,39 @@ e = Simulation(p).engine
 assert e.team == 2
 
 
-@ti.kernel
-def member_writes(e: ti.template()):
+@ti.func
+def as_team(e: ti.template(), writes: ti.template()):
+    # writes(e, t) for each member t in a parallel loop at the kernel's top level, one
+    # working slot a member, as the team's kernel runs
     ti.loop_config(block_dim=TEAM_SLOT)
     for slot in range(e.team * TEAM_SLOT):
         if slot % TEAM_SLOT == 0:
-            t = slot // TEAM_SLOT
-            e.kick_one(t)
-            e.force_add(t, 2 + t, ti.Vector([1.0, 0.0, 0.0], dt=e.dtype))
-            e.wall_add(t, 0, ti.Vector([1.0, 0.0, 0.0], dt=e.dtype))
-            e.nl.count_one(e.n_flow + t, e.x[e.n_flow + t], True)
-            e.nl.scatter_one(e.n_flow + t, True)
+            writes(e, slot // TEAM_SLOT)
+
+
+@ti.func
+def one_members(e: ti.template(), t):
+    e.kick_one(t)
+    e.force_add(t, 2 + t, ti.Vector([1.0, 0.0, 0.0], dt=e.dtype))
+    e.wall_add(t, 0, ti.Vector([1.0, 0.0, 0.0], dt=e.dtype))
+    e.nl.count_one(e.n_flow + t, e.x[e.n_flow + t], True)
+    e.nl.scatter_one(e.n_flow + t, True)
+
+
+@ti.func
+def shared(e: ti.template(), t):
+    e.v[t] += ti.Vector([1.0, 0.0, 0.0], dt=e.dtype)
+    e.nl.count_one(e.n_flow + t, e.x[e.n_flow + t], False)
+
+
+@ti.kernel
+def member_writes(e: ti.template()):
+    as_team(e, one_members)
 
 
 @ti.kernel
 def shared_writes(e: ti.template()):
-    ti.loop_config(block_dim=TEAM_SLOT)
-    for slot in range(e.team * TEAM_SLOT):
-        if slot % TEAM_SLOT == 0:
-            t = slot // TEAM_SLOT
-            e.v[t] += ti.Vector([1.0, 0.0, 0.0], dt=e.dtype)
-            e.nl.count_one(e.n_flow + t, e.x[e.n_flow + t], False)
+    as_team(e, shared)
 
 
 member_writes(e)
