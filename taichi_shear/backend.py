@@ -35,6 +35,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
     if _current is not None and all(_current[k] == v for k, v in want.items()):
         return _current
     jit.share_source_positions()  # a seventh of each new engine's set-up (jit.py)
+    jit.install_clock()  # what compiling costs, apart from the stepping (jit.CompileClock)
     reuse.forget()  # ti.init drops every field: no kept engine survives it
     ti_arch = _pick_gpu() if arch == "gpu" else {"cpu": ti.cpu, "cuda": ti.cuda,
                                                   "vulkan": ti.vulkan}[arch]
@@ -50,6 +51,16 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
     _current = dict(want)
     _current["backend"] = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     return _current
+
+
+def optimise_kernels(on: bool) -> None:
+    """Compile the kernels made ready from now on with Taichi's own IR optimisations on or off
+    (its ``advanced_optimization``; run.kernels).  Taichi reads the setting when it compiles a
+    kernel and keys its offline cache on it, so each build is cached apart; a kernel compiled
+    already keeps its build."""
+    from taichi.lang import impl
+
+    impl.current_cfg().advanced_optimization = bool(on)
 
 
 def _pick_gpu():

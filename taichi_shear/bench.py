@@ -98,7 +98,7 @@ def simple_shear_params(cell, args, temperature: float, n: int = PAPER_N):
                   "init_fluct": temperature**0.5, "seed": 12345},
         "contact": {"kn": cell.params.contact.kn, "e": e},
         "run": {"arch": args.arch, "threads": args.threads, "mode": args.mode,
-                "precision": args.precision, "skin": args.skin, "progress": False,
+                "precision": args.precision, "skin": args.skin, "progress": False, "kernels": "full",
                 "steps_per_launch": 1000},
     })
     return p.validate()
@@ -165,7 +165,7 @@ def jit_probe(args) -> int:
     sim = Simulation(make_params(args.arch, args.threads, args.mode, args.precision, args.skin))
     sim.run(0)  # the free flight's kernel compiles at the first run (Simulation.run)
     total = time.perf_counter() - t0
-    print(f"JIT {sim.timings['jit_s']:.3f} SETUP {total:.3f}")
+    print(f"JIT {sim.timing_summary()['jit_s']:.3f} SETUP {total:.3f}")
     return 0
 
 

@@ -32,7 +32,7 @@ def make_params(arch: str, threads: int, mode: str, precision: str, skin: float,
                   "init_fluct": 0.1, "seed": 12345, "placement": "lattice"},
         "contact": {"kn": 2e5, "e": 0.7},
         "run": {"arch": arch, "threads": threads, "mode": mode, "precision": precision,
-                "skin": skin, "progress": False, "steps_per_launch": 1000,
+                "skin": skin, "progress": False, "kernels": "full", "steps_per_launch": 1000,
                 "sort_every": sort_every, "free_flight": free_flight},
     })
     return p.validate()

@@ -126,8 +126,9 @@ def cmd_run(argv: list[str]) -> int:
               f"anyway (steady_step is null in summary.json; raise run.steps and --resume)",
               file=sys.stderr)
     t = summary["timings"]
-    print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({t['steps_per_s']:,.0f} steps/s, "
-          f"JIT {t['jit_s']:.2f} s); outputs in {p.run.out}")
+    print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({t['steps_per_s']:,.0f} steps/s); "
+          f"compile {t['jit_s']:.2f} s ({t['kernels_compiled']} kernels compiled, "
+          f"{t['kernels_from_cache']} from the cache); outputs in {p.run.out}")
     return 0
 
 

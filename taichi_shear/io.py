@@ -167,26 +167,51 @@ def read_xyz(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     return species, vals[:, :3], vals[:, 3:], comment
 
 
+ARITHMETIC_FLAGS = ("sse2", "sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512vl")
+"""The /proc/cpuinfo flags that decide which code paths a CPU takes (FMA, AVX2, AVX-512)."""
+
+
 def machine_info() -> dict:
-    """What ran it: host, processor, cores, Python."""
+    """What ran it: host, processor, cores, Python, and what decides whether two runs may be
+    compared bit for bit (docs/physics.md, "Bit for bit across machines"): the CPU's vendor,
+    model and arithmetic instruction sets, NumPy's SIMD level on this CPU, the C library."""
+    import numpy as np
+
+    cpu = _cpu_fields()
+    try:
+        from numpy.lib.introspect import opt_func_info
+
+        numpy_simd = opt_func_info(func_name="^power$", signature="float64")["power"]["ddd"][
+            "current"]
+    except (ImportError, KeyError, TypeError):
+        numpy_simd = "unknown"
     return {
         "node": platform.node(),
-        "processor": _cpu_model(),
+        "processor": cpu.get("model name", platform.processor() or "unknown"),
+        "vendor": cpu.get("vendor_id", "unknown"),
+        "instruction_sets": [f for f in ARITHMETIC_FLAGS if f in cpu.get("flags", "").split()],
+        "numpy": np.__version__,
+        "numpy_power_path": numpy_simd,
+        "libc": " ".join(platform.libc_ver()).strip() or "unknown",
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "system": platform.platform(),
     }
 
 
-def _cpu_model() -> str:
+def _cpu_fields() -> dict:
+    """The first processor's fields of /proc/cpuinfo (empty where there is none)."""
+    fields: dict = {}
     try:
         with open("/proc/cpuinfo") as fh:
             for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                if not line.strip():
+                    break
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
     except OSError:
         pass
-    return platform.processor() or "unknown"
+    return fields
 
 
 class FolderLocked(OutputFolderError):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
@@ -235,6 +236,18 @@ class ContactParams:
         return C.restitution(self.kn, self.damping()[1], C.WALL_REDUCED_MASS)
 
 
+KERNEL_BUILDS = ("auto", "full", "quick")
+"""run.kernels: how Taichi compiles the kernels (Params.optimised_kernels)."""
+
+QUICK_BUILD_WORK = 1e9
+"""Sphere-steps (run.steps x scene.n) up to which run.kernels = "auto" compiles the kernels
+without Taichi's IR optimisations.  Measured on the paper's cell (docs/benchmarks.md, "Time to
+first result"): the cold compile of the free flight's kernel drops from ~19 s to ~3 s and its
+stepping slows by 10-30 %; at ~5e8 sphere-steps/s, 1e9 sphere-steps step in ~2 s, so a quick
+build costs at most ~0.6 s where the offline cache already holds the full one, and saves
+~16 s where it holds neither."""
+
+
 @dataclass
 class RunParams:
     """How it is run."""
@@ -260,6 +273,12 @@ class RunParams:
                                 "thread count stay bit-identical whatever the machine's load)")
     mode: str = spec("auto", str, choices=("auto",) + U.MODES,
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
+    kernels: str = spec("auto", str, choices=KERNEL_BUILDS,
+                        doc="how Taichi compiles the kernels: full (its IR optimisations on) or "
+                            "quick (off: a cold compile of the paper's cell 3-6x shorter, a "
+                            "stepping 10-30 % slower, the same trajectory bit for bit); auto: "
+                            "quick for runs of at most 1e9 sphere-steps (run.steps x scene.n), "
+                            "full above; Taichi's TI_ADVANCED_OPTIMIZATION, where set, decides")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
                               doc="overlap guard: a larger overlap stops the run")
     free_flight: bool = spec(True, bool,
@@ -352,7 +371,7 @@ from its default is an error, never silently ignored."""
 RUN_SECTIONS = {
     "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "free_flight",
                    "steps_per_launch", "sort_every"),
-    "backend": ("arch", "precision", "threads", "team_watch", "mode"),
+    "backend": ("arch", "precision", "threads", "team_watch", "mode", "kernels"),
     "output": ("out", "progress", "figures", "slices", "series_every", "profile_every",
                "sample_from", "until_steady", "steady_window", "steady_tol", "steady_drift", "steady_fraction",
                "steady_slip_drift", "steady_nu_drift", "history_window",
@@ -387,6 +406,18 @@ class Params:
         if self.run.sort_every >= 0:
             return self.run.sort_every
         return AUTO_SORT_EVERY if self.scene.n >= AUTO_SORT_MIN_N else 0
+
+    def optimised_kernels(self) -> bool:
+        """Whether Taichi's own IR optimisations compile this run's kernels (run.kernels):
+        Taichi's TI_ADVANCED_OPTIMIZATION where the environment sets it, else "full", "quick",
+        or for "auto" full only above QUICK_BUILD_WORK sphere-steps.  Either build gives the
+        same trajectory bit for bit (tests/test_reference_state.py)."""
+        env = os.environ.get("TI_ADVANCED_OPTIMIZATION")
+        if env is not None and env.strip():
+            return env.strip().lower() not in ("0", "false", "off", "no")
+        if self.run.kernels != "auto":
+            return self.run.kernels == "full"
+        return self.run.steps * max(1, self.scene.n) > QUICK_BUILD_WORK
 
     def resolved_mode(self) -> str:
         if self.run.mode != "auto":
@@ -590,7 +621,7 @@ class Params:
 
 RESUME_SAFE = frozenset({
     "run.steps", "run.average_steps", "run.threads", "run.team_watch", "run.steps_per_launch",
-    "run.sort_every",
+    "run.sort_every", "run.kernels",
     "run.progress", "run.figures",
     "run.out", "run.checkpoint_every", "run.snapshot_every", "run.live", "run.movie_every",
     "run.movie_view", "run.movie_color", "run.movie_width", "run.movie_height",

@@ -175,6 +175,16 @@ def lattice_capacity(lx: float, ly: float, lz: float, periodic_y: bool) -> int:
     return lo
 
 
+def cube_root_draws(u: np.ndarray) -> np.ndarray:
+    """u ** (1/3) elementwise, through the C library's pow (Python's math.pow), one element at
+    a time.  NumPy's own ``u ** (1/3)`` takes a CPU-dispatched SIMD path on a CPU with AVX-512
+    (numpy.lib.introspect.opt_func_info lists X86_V4 for float64 power), which differs from
+    the C library's pow in the last bit for some u: the jittered lattice, and so every
+    trajectory started from it, then depended on the CPU model.  math.pow gives the values
+    NumPy gives on a CPU without AVX-512, on every x86-64 CPU."""
+    return np.array([math.pow(float(x), 1.0 / 3.0) for x in u.ravel()]).reshape(u.shape)
+
+
 def place_flowing(
     rng: np.random.Generator, n: int, lx: float, ly: float, lz: float, y0: float, periodic_y: bool,
     obstacles: np.ndarray | None = None, box=None, tries: int = 20,
@@ -195,7 +205,7 @@ def place_flowing(
     for _ in range(tries if amp > 0 else 0):
         u = rng.normal(size=(len(todo), 3))
         u /= np.linalg.norm(u, axis=1, keepdims=True)
-        p[todo] = base[todo] + u * amp * rng.uniform(size=(len(todo), 1)) ** (1.0 / 3.0)
+        p[todo] = base[todo] + u * amp * cube_root_draws(rng.uniform(size=(len(todo), 1)))
         if obstacles is None or len(obstacles) == 0:
             break
         close = _near_obstacles(p[todo], obstacles, box)

@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import backend, reuse, scenes
+from . import backend, jit, reuse, scenes
 from . import contact as C
 from . import engine as E
 from .measure import mean_temperature
@@ -106,6 +106,9 @@ class Simulation:
         self.out = out
         r = params.run
         self.backend = backend.init(r.arch, r.precision, r.threads)
+        self._clock0 = jit.CLOCK.reading()  # the compiles this simulation causes count as JIT
+        self.optimised = params.optimised_kernels()  # run.kernels: its kernels' build
+        backend.optimise_kernels(self.optimised)
         note = _SetupNotes(r.progress and params.scene.n >= LARGE_SCENE)
         note(f"placing {params.scene.n:,} spheres and the walls")
         self.scene = build_scene(params)
@@ -114,9 +117,10 @@ class Simulation:
         self.dt = self.contact["dt"]
         self.mode = params.resolved_mode()
         self.observers: list[tuple[int, Callable]] = []
-        # jit_s: set-up's compile; run_s: inside the stepping launches; observers_s: in the
-        # observers (measurements, writers) between launches; steps: steps run
-        self.timings = {"jit_s": 0.0, "run_s": 0.0, "observers_s": 0.0, "steps": 0}
+        # run_s: inside the stepping launches; observers_s: in the observers (measurements,
+        # writers) between launches; steps: steps run; neither counts a kernel's compile, which
+        # the compile clock gives (timing_summary: jit_s, kernels compiled and from the cache)
+        self.timings = {"run_s": 0.0, "observers_s": 0.0, "steps": 0}
         self._observed_step: int | None = None  # the step count during an observer dispatch
         self.overflows = 0
         self.stop_requested: str | None = None  # set by a signal handler; checked between launches
@@ -127,12 +131,10 @@ class Simulation:
         self._sorted_at: int | None = None  # the step of the last spatial sort
         self.engine = self._new_engine(self.row_capacity)
         self.engine.load(self.scene.x, self.scene.v)
-        t0 = time.perf_counter()
         self.engine.prime()
         self._compiled: set = set()  # (engine, sampler) ids whose stepping kernel was compiled
         if not self.engine.lazy:  # the free flight's is compiled by the first run, with the
             self._compile(None)   # sampler its measurements give it (one compile, not two)
-        self.timings["jit_s"] = time.perf_counter() - t0
         note("ready")
         self.engine.reset_wall_sums()  # priming is not a step: start the wall sums empty
         self.engine.keep_good()
@@ -148,7 +150,7 @@ class Simulation:
         dtype = backend.dtype(r.precision)
         skin = self.params.list_skin()
         key = (scene_key(self.scene), c.kn, skin, r.max_overlap, str(dtype), self.mode,
-               row_cap, self.team, c.dashpot, r.free_flight)
+               row_cap, self.team, c.dashpot, r.free_flight, self.optimised)
         return reuse.make(E.Engine, key, self.scene, c.kn, g_pp, g_w, self.dt, skin,
                           r.max_overlap, dtype, self.mode, row_cap, self.team, c.dashpot,
                           r.free_flight)
@@ -294,14 +296,19 @@ class Simulation:
         run did; the time counts as JIT."""
         key = (id(self.engine), id(sampler))
         if key not in self._compiled:
-            if self.params.run.progress:
-                sys.stderr.write("compiling the stepping kernel (Taichi's offline cache keeps "
-                                 "it for later runs)\n")
+            say = self.params.run.progress
+            if say:
+                sys.stderr.write("compiling the stepping kernel ...")
                 sys.stderr.flush()
-            t0 = time.perf_counter()
+            seconds, compiled, _ = jit.CLOCK.reading()
             self.engine.advance(0, 0, sampler)
-            self.timings["jit_s"] += time.perf_counter() - t0
             self._compiled.add(key)
+            if say:
+                took = jit.CLOCK.seconds - seconds
+                how = ("compiled; Taichi's offline cache keeps it for later runs"
+                       if jit.CLOCK.compiled > compiled else "from the cache")
+                sys.stderr.write(f" {took:.1f} s ({how})\n")
+                sys.stderr.flush()
 
     def _row_filler(self):
         """The first observer that lets the free flight's launches fill its rows
@@ -317,6 +324,7 @@ class Simulation:
         steps by the free flight (Engine.advance: no launch of the sampler's own)."""
         steps = self.params.run.steps if steps is None else int(steps)
         target = self.step + steps
+        backend.optimise_kernels(self.optimised)  # what this run compiles: its own build
         filler = self._row_filler()
         self._compile(filler.launch_sampler(self) if filler is not None else None)
         progress = Progress(self, target) if self.params.run.progress else None  # after it
@@ -327,9 +335,9 @@ class Simulation:
             chunk = min(self.params.run.steps_per_launch, target - step,
                         self._steps_to_trigger(step), self._steps_to_sort(step))
             sample = filler.launch_sample(step + chunk) if sampler is not None else 0
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), jit.CLOCK.seconds
             done = self.engine.advance(chunk, sample, sampler)  # it backs the state up first
-            launch_s = time.perf_counter() - t0
+            launch_s = time.perf_counter() - t0 - (jit.CLOCK.seconds - c0)  # less any compile
             self.timings["run_s"] += launch_s
             self.timings["steps"] += done
             code = self.engine.launch_status
@@ -350,7 +358,7 @@ class Simulation:
             if self.team > 1 and self.params.run.team_watch:
                 self._watch_team(launch_s)
             if self.observers:
-                t1 = time.perf_counter()
+                t1, c1 = time.perf_counter(), jit.CLOCK.seconds
                 self._observed_step = step
                 try:
                     for every, fn in self.observers:
@@ -358,7 +366,8 @@ class Simulation:
                             fn(self)
                 finally:
                     self._observed_step = None
-                self.timings["observers_s"] += time.perf_counter() - t1
+                self.timings["observers_s"] += (time.perf_counter() - t1
+                                                - (jit.CLOCK.seconds - c1))
             if progress:
                 progress.update()
             if self.stop_requested:
@@ -404,7 +413,14 @@ class Simulation:
         return snap.arrays(self.scene)
 
     def timing_summary(self) -> dict:
+        """Seconds and rates: run_s (stepping), observers_s, steps, steps_per_s,
+        particle_steps_per_s, and jit_s with kernels_compiled and kernels_from_cache (what
+        this simulation's kernels cost to make ready: jit.CompileClock)."""
         t = dict(self.timings)
+        seconds, compiled, cached = jit.CLOCK.reading()
+        t["jit_s"] = seconds - self._clock0[0]
+        t["kernels_compiled"] = compiled - self._clock0[1]
+        t["kernels_from_cache"] = cached - self._clock0[2]
         t["steps_per_s"] = t["steps"] / t["run_s"] if t["run_s"] > 0 else float("nan")
         t["particle_steps_per_s"] = t["steps_per_s"] * self.scene.n_flow
         return t
@@ -424,6 +440,7 @@ class Simulation:
                       "accessible_volume": sc.accessible_volume,
                       "mean_volume_fraction": sc.mean_volume_fraction, **sc.info},
             "backend": self.backend,
+            "kernel_build": "full" if self.optimised else "quick",  # run.kernels, resolved
             "mode": self.mode,
             "neighbor_list": {"skin": self.engine.skin, "builds": self.engine.list_builds(),
                               "row_capacity": self.row_capacity, "overflows": self.overflows},
@@ -458,6 +475,7 @@ class Progress:
     def __init__(self, sim: Simulation, target: int):
         self.sim, self.target = sim, target
         self.start_step, self.t0 = sim.step, time.perf_counter()
+        self.jit0 = jit.CLOCK.seconds  # the rate leaves out kernels compiled during the run
         self.last = 0.0
         self.tty = sys.stderr.isatty()
 
@@ -469,11 +487,14 @@ class Progress:
         sim = self.sim
         done = sim.step - self.start_step
         total = self.target - self.start_step
-        rate = done / max(now - self.t0, 1e-9)
+        compiling = jit.CLOCK.seconds - self.jit0
+        rate = done / max(now - self.t0 - compiling, 1e-9)
         eta = (self.target - sim.step) / rate if rate > 0 else float("inf")
         line = (f"step {sim.step}/{self.target} ({100.0 * done / max(total, 1):3.0f}%) | "
                 f"{rate:,.0f} steps/s | t = {sim.time:.4g} d/V | "
                 f"T = {sim.mean_temperature():.4g} V^2 | ETA {eta:5.0f} s")
+        if compiling >= 0.05:
+            line += f" | compile {compiling:.1f} s"
         sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
         sys.stderr.flush()
 

@@ -65,3 +65,55 @@ def test_a_compile_error_still_names_its_line():
             _Broken().bad()
         text = str(info.value)
         assert "undefined_name" in text and __file__ in text and "^" in text
+
+
+CLOCK_SCRIPT = r"""
+import json, sys
+import taichi as ti
+from taichi_shear import backend, jit
+backend.init("cpu", "f64")
+backend.optimise_kernels(sys.argv[1] == "full")
+a = ti.field(ti.f64, 8)
+
+@ti.kernel
+def fill(c: ti.f64):
+    for i in a:
+        a[i] = c * i
+
+fill(2.0)
+fill(3.0)  # a second launch is not a compile
+from taichi.lang import impl
+total = float(a.to_numpy().sum())  # Taichi's own copy kernel: a second kernel
+print(json.dumps({"compiled": jit.CLOCK.compiled, "from_cache": jit.CLOCK.from_cache,
+                  "seconds": jit.CLOCK.seconds, "sum": total,
+                  "optimised": impl.current_cfg().advanced_optimization}))
+"""
+
+
+def test_the_compile_clock_tells_a_compile_from_a_cache_read(tmp_path):
+    """A kernel's first launch in a fresh offline cache is a compile; in the next process the
+    same kernel is read from the cache; a build with the optimisations on is cached apart
+    (backend.optimise_kernels).  Taichi's own log says which (jit.CompileClock)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "clock.py"  # a file: Taichi reads a kernel's source
+    script.write_text(CLOCK_SCRIPT)
+    env = {k: v for k, v in os.environ.items() if k != "TI_ADVANCED_OPTIMIZATION"}
+    env["TI_OFFLINE_CACHE_FILE_PATH"] = str(tmp_path / "cache")
+
+    def run(build):
+        r = subprocess.run([sys.executable, str(script), build], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert "from cache" not in r.stderr  # Taichi's debug lines stay in the clock's file
+        return json.loads(r.stdout.strip().splitlines()[-1])
+
+    first, second, full = run("quick"), run("quick"), run("full")
+    assert first["sum"] == second["sum"] == full["sum"] == 3.0 * sum(range(8))
+    assert first["compiled"] >= 2 and first["from_cache"] == 0, first  # fill and to_numpy's
+    assert second["compiled"] == 0 and second["from_cache"] == first["compiled"], second
+    assert full["compiled"] >= 1 and full["optimised"] and not first["optimised"], full
+    assert first["seconds"] > 0

@@ -87,7 +87,8 @@ def test_run_sections_cover_every_run_parameter_once_and_commands_take_the_schem
     assert sorted(names) == sorted(f.name for f in dataclasses.fields(RunParams))
     assert len(names) == len(set(names))
     assert RunParams().section("backend") == {"arch": "cpu", "precision": "f64", "threads": 1,
-                                              "team_watch": True, "mode": "auto"}
+                                              "team_watch": True, "mode": "auto",
+                                              "kernels": "auto"}
     ap = argparse.ArgumentParser(exit_on_error=False)
     parameter_option(ap, "--threads", "run.threads")
     parameter_option(ap, "--view", "run.movie_view")
@@ -145,3 +146,26 @@ def test_the_automatic_skin_follows_the_schedule(run, scene, lazy, want):
     assert Params().run.skin == 0.0
     assert p.list_skin() == want
     assert p.lazy_schedule() == lazy
+
+
+def test_the_kernels_build_follows_the_run_size_and_taichis_variable(monkeypatch):
+    """run.kernels = auto: Taichi's optimisations only above QUICK_BUILD_WORK sphere-steps;
+    an explicit choice holds; TI_ADVANCED_OPTIMIZATION, where set, decides."""
+    from taichi_shear.params import QUICK_BUILD_WORK, Params
+
+    def build(steps, kernels="auto", n=3132):
+        return Params.from_dict({"scene": {"n": n}, "run": {"steps": steps,
+                                                            "kernels": kernels}}).validate()
+
+    monkeypatch.delenv("TI_ADVANCED_OPTIMIZATION", raising=False)
+    edge = int(QUICK_BUILD_WORK // 3132)
+    assert not build(edge).optimised_kernels()
+    assert build(edge + 1).optimised_kernels()
+    assert build(60000, "full").optimised_kernels()
+    assert not build(10**9, "quick").optimised_kernels()
+    monkeypatch.setenv("TI_ADVANCED_OPTIMIZATION", "1")
+    assert build(100, "quick").optimised_kernels()
+    monkeypatch.setenv("TI_ADVANCED_OPTIMIZATION", "0")
+    assert not build(10**9, "full").optimised_kernels()
+    with pytest.raises(Exception, match="run.kernels"):
+        build(100, "fast")

@@ -49,7 +49,7 @@ def main(argv=None) -> int:
             job.run()
             t2 = time.perf_counter()
             print(f"job {k + 1} (e = {e}): set-up {t1 - t0:.2f} s, run {t2 - t1:.2f} s, "
-                  f"engine {'reused' if job.sim.timings['jit_s'] < 0.05 else 'compiled'}")
+                  f"engine {'reused' if job.sim.timing_summary()['jit_s'] < 0.05 else 'compiled'}")
             del job
     return 0
 
