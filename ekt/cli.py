@@ -46,14 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         print(f"ekt: error: --out {args.out!r} is a file, not a folder", file=sys.stderr)
         return 2
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as exc:
-        print(f"ekt: error: --out {args.out!r} cannot be created: {exc.strerror or exc}",
-              file=sys.stderr)
-        return 2
     kw = dict(H=args.H, bc=args.bc, g0=args.g0, half=args.half)
-    try:
+    try:  # solved before the folder is made: a refused input leaves nothing behind
         if args.sweep:
             es = [float(v) for v in args.sweep.split(",")]
             results = sweep_e(sorted(es, reverse=True), args.psi, args.nu, **kw)
@@ -61,6 +55,12 @@ def main(argv: list[str] | None = None) -> int:
             results = [solve(args.e, args.psi, args.nu, **kw)]
     except ValueError as exc:
         print(f"ekt: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as exc:
+        print(f"ekt: error: --out {args.out!r} cannot be created: {exc.strerror or exc}",
+              file=sys.stderr)
         return 2
     rows = []
     for r in results:

@@ -325,6 +325,25 @@ def cluster_share(cases: list[tuple[str, Params]]) -> int:
     return max(p.run.threads for _, p in cases)
 
 
+def show_job_script(cluster: dict, share: dict) -> str:
+    """The batch script the ``[cluster]`` table's jobs would run, with nothing written: the
+    cluster is built in an empty temporary folder (dask-jobqueue creates its log_directory
+    when a cluster is made; a relative one lands there, and the script's text is the same)."""
+    import tempfile
+
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory() as scratch:
+        os.chdir(scratch)
+        try:
+            jq = make_jobqueue_cluster(cluster, share)
+            try:
+                return jq.job_script()
+            finally:
+                jq.close()
+        finally:
+            os.chdir(here)
+
+
 def make_jobqueue_cluster(cluster: dict, share: int):
     """A dask-jobqueue SLURMCluster or PBSCluster from the ``[cluster]`` table, its workers
     single-threaded with the resources of :func:`run_case`'s tasks (not yet scaled)."""
@@ -627,9 +646,7 @@ def main(argv: list[str] | None = None) -> int:
             if cluster.get("kind") not in ("slurm", "pbs"):
                 raise ParameterError("--show-job-script needs a [cluster] table with kind = "
                                      "'slurm' or 'pbs'")
-            jq = make_jobqueue_cluster(cluster, cluster_share(cases))
-            print(jq.job_script())
-            jq.close()
+            print(show_job_script(cluster, cluster_share(cases)))
             return 0
         rows = run_sweep(args.sweep_file, args.jobs, only=only, results=args.results,
                          scheduler=args.scheduler, retries=args.retries,

@@ -69,6 +69,47 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "whole_machine: runs with no other test beside it "
                                        "(both cores: a team of two, a sweep of two workers, "
                                        "or timing a second busy process would upset)")
+    config.addinivalue_line("markers", "slow: a costly physics or end-to-end check, left out "
+                                       "of the everyday command (-m 'not slow') and run by "
+                                       "the second one (-m slow); CI runs both")
+
+
+# ------------------------------------------------------------------ nothing into the checkout
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRATCH = ("__pycache__", ".pytest_cache", ".egg-info", "/build/", ".ruff_cache", ".pyc")
+"""Paths Python, pytest and pip write into any checkout; the rest must stay as it was."""
+
+
+def _checkout_paths() -> set:
+    """Every file and folder of the checkout (relative paths), less .git and SCRATCH."""
+    found = set()
+    for root, dirs, files in os.walk(REPO):
+        rel = os.path.relpath(root, REPO)
+        dirs[:] = [d for d in dirs if d != ".git"
+                   and not any(x in f"/{rel}/{d}/" for x in SCRATCH)]
+        for name in dirs + files:
+            found.add(os.path.normpath(os.path.join(rel, name)))
+    return found
+
+
+def pytest_sessionstart(session):
+    # only in this project's checkout (a copy of this file elsewhere guards nothing)
+    if not os.environ.get("PYTEST_XDIST_WORKER") and os.path.isdir(os.path.join(REPO, ".git")):
+        session.config._checkout_before = _checkout_paths()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    before = getattr(session.config, "_checkout_before", None)
+    if before is None or os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    after = _checkout_paths()
+    new = sorted(after - before)
+    if new:
+        import sys
+
+        sys.stderr.write("\nthe tests wrote into the checkout (they must write under their "
+                         f"tmp_path): {new[:10]}\n")
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture(autouse=True)

@@ -2,12 +2,14 @@
 copies of one run must do the same work step for step, or their paired times compare unlike
 runs.  No timing is asserted here (benchmarks print figures; they are not tests)."""
 
+import pytest
 from conftest import make_sim
 
 from taichi_shear.bench import measurement_cost
 from taichi_shear.simulation import Simulation
 
 
+@pytest.mark.slow
 def test_the_measurement_cost_pairs_run_one_trajectory_and_give_back_the_settings(monkeypatch):
     """Both copies end bit-identical (the measurements only read the state); the team's watch
     is off during the paired runs (it would send a copy to one thread mid-way) and the run's

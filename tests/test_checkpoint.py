@@ -142,6 +142,7 @@ def test_until_steady_never_steady_averages_the_last_steps(tmp_path):
     assert m["average_from_step"] == 8000 and m["samples"] >= 2
 
 
+@pytest.mark.slow
 def test_resume_that_would_end_before_the_averaging_is_refused(tmp_path):
     """A fixed-length run stopped before its averaging began, resumed with a run.steps that ends
     before that step, would write no profile at all: refused at once, naming run.steps and the

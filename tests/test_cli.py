@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from taichi_shear.io import read_state, read_xyz
 
@@ -75,6 +76,7 @@ def test_bad_input_is_refused_before_any_work(tmp_path):
     assert r.returncode != 0
 
 
+@pytest.mark.slow
 def test_plot_with_ekt_overlay(tmp_path):
     out = tmp_path / "run"
     r = run_cli("run", QUICK, "--steps", "2000", "--series_every", "500", "--profile_every", "500",

@@ -66,6 +66,7 @@ def test_device_measurements_follow_the_spheres_sorts():
     assert dev.results()["residence_steps"]["finished"] > 0
 
 
+@pytest.mark.slow
 def test_device_measurements_follow_a_regrown_engine(tmp_path):
     """A neighbour list that overflows mid-run moves the run to a new engine: the device
     observer copies out its rows, carries its trapping state over and measures on the new

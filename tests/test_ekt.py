@@ -2,6 +2,7 @@
 boundary-value solver against the uniform simple-shear solution, symmetry and its own ODEs."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -151,8 +152,10 @@ def test_full_gap_is_symmetric_and_agrees_with_half_gap(bc):
     assert np.trapezoid(full.nu, full.y) / 18.0 == pytest.approx(0.45, rel=1e-4)
 
 
-GRID = [(e, psi, nu, bc) for e in (0.5, 0.7, 0.98) for psi in (math.pi / 5, math.pi / 3)
+GRID = [pytest.param(e, psi, nu, bc, marks=[pytest.mark.slow] if e == 0.5 and psi > 1 else [])
+        for e in (0.5, 0.7, 0.98) for psi in (math.pi / 5, math.pi / 3)
         for nu in (0.3, 0.45, 0.55) for bc in ("richman", "corrected", "neutral")]
+"""The hard-case grid; e = 0.5 at psi = pi/3 (its costliest solves, up to 16 s) is marked slow."""
 
 
 @pytest.mark.parametrize("e, psi, nu, bc", GRID)
@@ -229,9 +232,14 @@ def test_cli_writes_profiles_and_figure(tmp_path):
                          skip_header=1)
     assert len(data) == 201 and data["y"][-1] == pytest.approx(18.0)
     assert (tmp_path / "ekt_profiles.png").stat().st_size > 0
+    where = tmp_path / "elsewhere"
+    where.mkdir()
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     bad = subprocess.run([sys.executable, "-m", "ekt", "--e", "1.5"], capture_output=True,
-                         text=True, timeout=300)
+                         text=True, timeout=300, cwd=where,
+                         env={**os.environ, "PYTHONPATH": repo})
     assert bad.returncode == 2 and "(0, 1)" in bad.stderr
+    assert not any(where.iterdir())  # refused before its output folder was made
 
 
 def test_status_is_an_enum_with_messages_and_extra_holds_plain_data():

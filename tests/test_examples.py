@@ -11,6 +11,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(HERE, "..", "examples")
 
 
+@pytest.mark.slow
 def test_fig03_quick(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(EXAMPLES, "fig03_temperature.py"),
                         "--quick", "--out", str(tmp_path)], capture_output=True, text=True,
@@ -25,6 +26,7 @@ def test_fig03_quick(tmp_path):
     assert T[0.2][-1, 1] < 0.5 * T[0.2][0, 1]
 
 
+@pytest.mark.slow
 def test_fig10_quick(tmp_path):
     """Kinetic theory's f1 and f2 against a short bounded-shear run: the pressure closure should
     hold to tens of percent (the paper's point in Fig. 10); a wrong stress, temperature or
@@ -65,6 +67,7 @@ def csv(path):
     return np.genfromtxt(path, delimiter=",", names=True, deletechars="")
 
 
+@pytest.mark.slow
 def test_fig04_quick_slicings_agree(quick_results):
     out, text = figure("fig04_profiles.py", quick_results)
     assert (out / "fig04.png").stat().st_size > 1000 and "core volume fraction" in text
@@ -79,6 +82,7 @@ def test_fig04_quick_slicings_agree(quick_results):
     assert 0 < u20[0] < u20[-1] < 1 and np.all(d["T20"][:len(nu20)] > 0)
 
 
+@pytest.mark.slow
 def test_fig11_13_quick(quick_results):
     out, text = figure("fig11_13_psi5.py", quick_results)
     for f in ("fig11.png", "fig12.png", "fig13.png"):
@@ -91,6 +95,7 @@ def test_fig11_13_quick(quick_results):
     assert sum(line.startswith("| 0.") for line in text.splitlines()) == 3  # a row per e
 
 
+@pytest.mark.slow
 def test_fig14_quick(quick_results):
     out, _ = figure("fig14_slip.py", quick_results)
     d = csv(out / "fig14.csv")
@@ -103,6 +108,7 @@ def test_fig14_quick(quick_results):
     assert np.all(np.isfinite(d["ratio_over_h"]) & (d["ratio_over_h"] > 0))
 
 
+@pytest.mark.slow
 def test_fig15_17_quick(quick_results):
     out, _ = figure("fig15_17_psi3.py", quick_results)
     d = csv(out / "fig15_17.csv")
@@ -112,6 +118,7 @@ def test_fig15_17_quick(quick_results):
         assert np.all(np.diff(u) > 0) and u[0] < 0.1 and u[-1] > 0.9
 
 
+@pytest.mark.slow
 def test_fig18_quick(quick_results):
     out, text = figure("fig18_walls.py", quick_results)
     d = csv(out / "fig18.csv")
@@ -124,6 +131,7 @@ def test_fig18_quick(quick_results):
     assert np.all(np.isfinite(d["nu_disordered"]))
 
 
+@pytest.mark.slow
 def test_fig19_quick(quick_results):
     out, text = figure("fig19_stress_ratio.py", quick_results)
     d = csv(out / "fig19.csv")
@@ -136,6 +144,7 @@ def test_fig19_quick(quick_results):
     assert np.all(np.diff(ekt3) < 0)
 
 
+@pytest.mark.slow
 def test_initial_states_quick(quick_results):
     out, text = figure("initial_states.py", quick_results)
     assert (out / "initial_states.png").stat().st_size > 1000
@@ -148,6 +157,7 @@ def test_initial_states_quick(quick_results):
     assert np.all(d["u_rest_noise"][:half] < d["u_linear"][:half])
 
 
+@pytest.mark.slow
 def test_movies_quick(quick_results):
     out, text = figure("movies.py", quick_results)
     import imageio.v3 as iio
@@ -177,6 +187,7 @@ def test_script_api_example(tmp_path):
     assert t_hand == pytest.approx(summary["measurements"]["T"], rel=1e-3)  # printed to 4 digits
 
 
+@pytest.mark.slow
 def test_haff_cooling_quick(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(EXAMPLES, "haff_cooling.py"), "--quick",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
@@ -186,6 +197,7 @@ def test_haff_cooling_quick(tmp_path):
     assert (tmp_path / "haff.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_simple_shear_figures_quick(tmp_path):
     """The quick map (4 cases of 300 spheres through the sweep tool) and Figs. 5-10 from it:
     every figure is written, the table has a row per case, and the DEM's s/p lies within 25 %

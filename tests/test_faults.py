@@ -61,6 +61,7 @@ def test_resume_refuses_a_change_of_physics(done_run, flag, value, name):
     assert summary["params"]["contact"]["e"] == 0.7 and summary["step"] == 2000
 
 
+@pytest.mark.slow
 def test_resume_accepts_what_is_safe_and_refuses_a_scene_file(done_run, tmp_path):
     scene = tmp_path / "scene.toml"
     scene.write_text("[contact]\ne = 0.7\n")
@@ -257,6 +258,7 @@ def reference(tmp_path_factory):
     ("summary.json", 1, 4000),     # killed while writing the outputs at the end
     ("profile.csv", 1, 4000),
 ])
+@pytest.mark.slow
 def test_sigkill_mid_write_leaves_complete_files_and_resumes(tmp_path, reference, target, nth,
                                                                saved_step):
     out = tmp_path / "run"

@@ -123,6 +123,7 @@ def test_neighbour_list_overflow_is_handled_and_exact(tmp_path):
     assert np.array_equal(small.engine.velocities(), ref.engine.velocities())
 
 
+@pytest.mark.slow
 def test_overflow_during_run_is_handled(tmp_path):
     scene = {"kind": "box", "n": 300, "phi": 0.45, "seed": 1, "temperature": 1.0}
     run = {"skin": 0.1}  # the first build's rows are not empty

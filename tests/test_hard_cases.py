@@ -11,6 +11,7 @@ from taichi_shear.simulation import SimulationError
 from taichi_shear.validate import collisions, total_energy
 
 
+@pytest.mark.slow
 def test_elastic_and_strongly_damped_binary_collisions():
     em, tc, sim = collisions("sphere", 1.0, copies=8)
     assert np.all(np.abs(em - 1.0) < 2e-4)  # no energy gained or lost
@@ -114,6 +115,7 @@ def test_very_small_systems_and_the_empty_cell(n, tmp_path):
         assert np.allclose(v, v0)
 
 
+@pytest.mark.slow
 def test_skin_does_not_change_the_trajectory():
     """Forces do not depend on when the list was built: any valid skin gives the same numbers."""
     scene = {"n": 412, "lx": 10.0, "lz": 6.0, "h": 8.0, "seed": 8, "init": "linear",

@@ -166,6 +166,7 @@ def test_kd_tree_and_engine_list_give_the_same_contacts():
     np.testing.assert_allclose(a[1][order_a], b[1][order_b], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_measurements_of_saved_snapshots_equal_the_live_ones_and_observers_only_read():
     """Prepare / sample / conclude over Snapshots: fed the snapshots a run handed its live
     observer (which measures on the device), an unattached Measurements gives the same wall

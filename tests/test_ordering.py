@@ -58,6 +58,7 @@ def test_a_sort_that_forgets_the_list_is_caught(monkeypatch):
     assert np.max(np.abs(bad.engine.positions() - ref.engine.positions())) > 1e3 * ROUNDING
 
 
+@pytest.mark.slow
 def test_sorts_keep_a_resumed_run_bit_identical(tmp_path):
     """The checkpoint keeps the order in memory: a run split at step 600 (last sorted at 500)
     and resumed ends bit for bit as the whole run (both sort at the same steps)."""

@@ -23,7 +23,8 @@ def paper_cell(monkeypatch, skip: bool, scale: float = 1.0, threads: int = 1) ->
     return Simulation(p.validate())
 
 
-@pytest.mark.parametrize("threads,steps", [(1, STEPS), (2, STEPS // 5)])
+@pytest.mark.parametrize("threads,steps", [pytest.param(1, STEPS, marks=pytest.mark.slow),
+                                           (2, STEPS // 5)])
 def test_skipping_pairs_changes_nothing_over_1e5_steps(monkeypatch, threads, steps):
     """One thread over 10^5 steps; the team (each member skips in its own share of the
     pairs) over 2 x 10^4."""

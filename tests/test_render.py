@@ -86,6 +86,7 @@ def test_movie_has_the_requested_frames_and_size(tmp_path):
     assert got[6][:, :50].mean() > 150 and got[0][:, 20:].mean() < 50  # the frames in order
 
 
+@pytest.mark.slow
 def test_live_frames_during_a_run_and_no_display_needed(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     out = tmp_path / "run"

@@ -166,6 +166,7 @@ print(json.dumps(out))
 """.replace("SHEAR_SCENE", repr(SHEAR))
 
 
+@pytest.mark.slow
 def test_serial_parallel_and_team_agree():
     """The sliding box runs in every mode: parallel loops bit-identical to the serial mode, a
     team of two equal to one thread to rounding (its force sums are added in another order)."""
@@ -248,6 +249,7 @@ def test_shift_is_folded_and_matches_the_kernel_formula():
         assert (speed_dt * step - s) / lx == pytest.approx(round((speed_dt * step - s) / lx))
 
 
+@pytest.mark.slow
 def test_dilute_quasi_elastic_limit_matches_kinetic_theory(tmp_path):
     """nu = 0.05, e = 0.98: T/u'^2, p/u'^2 and s/p against the kinetic theory of Table I at
     L = 1 (ekt.simple_shear; at this density every g0 is within 0.2 % of Carnahan-Starling).

@@ -91,6 +91,7 @@ def test_sweep_runs_skips_indexes_and_reports_a_failing_case(tmp_path):
     assert "submitted" not in again.stdout  # nothing to run: no cluster started
 
 
+@pytest.mark.slow
 def test_a_killed_worker_resumes_its_case_bit_identical(tmp_path):
     """Two cases with the same parameters on two workers; the worker of one is SIGKILLed after
     its first checkpoint: the case goes on from that checkpoint on a worker and ends with the
@@ -119,6 +120,7 @@ def test_a_killed_worker_resumes_its_case_bit_identical(tmp_path):
     assert rows["a"]["T"] == rows["b"]["T"]  # the measurements resumed too
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_every_run_with_a_checkpoint_and_a_rerun_finishes(tmp_path):
     """SIGINT to the whole process group, as a terminal's Ctrl-C sends it."""
     path = write(tmp_path, 400000, ckpt=2000)
@@ -157,6 +159,7 @@ def test_ctrl_c_stops_every_run_with_a_checkpoint_and_a_rerun_finishes(tmp_path)
     assert summary["measurements"]["samples"] > 0  # the profile was averaged
 
 
+@pytest.mark.slow
 def test_a_changed_case_is_refused_then_restarted_on_request(tmp_path):
     path = write(tmp_path, 1000)
     assert sweep(path, "--only", "e0.7").returncode == 0
@@ -239,6 +242,7 @@ def test_the_slurm_example_file_is_valid():
     assert r.returncode == 0 and "--nworkers 16" in r.stdout and "--nthreads 1" in r.stdout
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_takes_its_runs_with_it_and_the_rerun_reports_it(tmp_path):
     path = write(tmp_path, 4000000, ckpt=2000)
     # averaging from step 4,000, so that the rerun's 6,000 steps still average (a rerun that

@@ -92,6 +92,7 @@ def assert_team_runs_agree(a, b, one):
     np.testing.assert_allclose(a["wf"], one["wf"], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_team_drift_in_small_blocks_matches_one_thread_and_is_deterministic(tmp_path):
     """With drift blocks of 16 spheres the members take many runs of blocks from each share,
     either member any run (Team.drift_shared): every sphere is still drifted once a step, and
@@ -103,6 +104,7 @@ def test_team_drift_in_small_blocks_matches_one_thread_and_is_deterministic(tmp_
     assert_team_runs_agree(a, b, one)
 
 
+@pytest.mark.slow
 def test_team_sums_the_flat_walls_reaction_block_by_block(tmp_path):
     """64 spheres that bounce off the flat wall, drifted in blocks of 16 by either member: the
     wall's reaction (summed in the drift) is bit-identical run to run and equals one thread's
@@ -120,6 +122,7 @@ def test_team_sums_the_flat_walls_reaction_block_by_block(tmp_path):
     np.testing.assert_allclose(a["v"], one["v"], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_team_that_cannot_run_concurrently_falls_back_to_one_thread(tmp_path):
     """A team of two in a one-thread runtime runs its members one after the other: the first
     spins at its barrier until it gives up, and the run goes on, warned, on one thread from
@@ -158,6 +161,7 @@ def test_team_is_losing_reads_the_longest_wait():
     assert not team_is_losing(1.0, 0.99, 1)
 
 
+@pytest.mark.slow
 def test_team_handles_a_list_overflow(tmp_path):
     """A build that overflows the rows inside the team kernel stops the launch; the driver
     reallocates and finishes that step on one thread (its force sums in one-thread order), so
@@ -206,6 +210,7 @@ print(json.dumps({"team": team_build, "serial": serial_build, "n_flow": e.n_flow
 """
 
 
+@pytest.mark.slow
 def test_team_members_own_the_rows_of_their_spheres(tmp_path):
     """Each member's pairs are the rows of its half of the spheres, it adds their forces to its
     own spheres' buffer and to its spill buffer only for partners past its half's end: checked
@@ -245,6 +250,7 @@ print(json.dumps(r))
 """
 
 
+@pytest.mark.slow
 def test_team_gain_bench_runs_its_three_copies_as_labelled(tmp_path):
     """``taichi-shear bench --team-gain``'s copies (no timing is asserted): the team stays a
     team of two and the others one thread; one thread and the team's kernel with member 0
