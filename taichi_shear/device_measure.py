@@ -114,9 +114,10 @@ class DeviceSampler:
         self.next_row = reuse.field(ti.i32, ())  # the row the next sample fills
         self.next_row[None] = 0
         self.rows = 0  # rows filled since the last take (the host's count of next_row)
-        # the copy-out compiled now, at set-up (a launch with no rows), not at its first use
-        # in the run: there it took ~0.24 s of one launch interval (step 64,000 of a run)
-        self._copy_out(np.empty((1, SERIES_WIDTH)), np.empty((1, NFIELDS, self.ns)), 0)
+        # the copy-out's kernels (the buffers' to_numpy) compiled now, at set-up, not at their
+        # first use in the run, where a compile took ~0.24 s of one launch interval
+        self.series.to_numpy()
+        self.profile.to_numpy()
 
     # ------------------------------------------------------------------ helpers
     @ti.func
@@ -390,27 +391,17 @@ class DeviceSampler:
 
     def take(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the waiting series rows (rows, SERIES_WIDTH) and profile rows (rows,
-        fields, nslices); the buffer is then refilled from row 0.  One launch copies just those
-        rows (a field's to_numpy copies it whole, ~0.2-0.4 ms a buffer here)."""
+        fields, nslices); the buffer is then refilled from row 0.  Each buffer is copied whole
+        by its to_numpy (~0.2-0.4 ms a buffer here, once every ``capacity`` rows): a kernel of
+        its own taking the rows into NumPy arrays (Taichi's ndarray arguments) took 0.3 s to
+        load from the offline cache in every new process, ~15 times a to_numpy's."""
         rows, self.rows = self.rows, 0
-        series = np.empty((rows, SERIES_WIDTH))
-        profile = np.empty((rows, NFIELDS, self.ns))
-        if rows:
-            self._copy_out(series, profile, rows)
-        return series, profile
-
-    @ti.kernel
-    def _copy_out(self, series: ti.types.ndarray(), profile: ti.types.ndarray(), rows: ti.i32):
-        """The first ``rows`` rows of both buffers into host arrays; the row counter to 0."""
-        if ti.static(self.serial):
-            ti.loop_config(serialize=True)
-        for r in range(rows):
-            for c in range(SERIES_WIDTH):
-                series[r, c] = self.series[r, c]
-            for f in range(NFIELDS):
-                for k in range(self.ns):
-                    profile[r, f, k] = self.profile[r, f, k]
+        if not rows:
+            return np.empty((0, SERIES_WIDTH)), np.empty((0, NFIELDS, self.ns))
+        series = self.series.to_numpy()[:rows].copy()
+        profile = self.profile.to_numpy()[:rows].copy()
         self.next_row[None] = 0
+        return series, profile
 
     def row_temperature(self, row: int) -> float:
         """The temperature of waiting row ``row`` (one field read; the row stays waiting)."""
