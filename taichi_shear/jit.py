@@ -1,4 +1,4 @@
-"""What a new engine costs before its first step, and the one saving made here.
+"""What a new engine costs before its first step: one saving, and a clock that measures it.
 
 Kernels of a ``@ti.data_oriented`` class are compiled per instance (Taichi keys its compiled
 kernels on a weak reference to the object), so every :class:`~taichi_shear.simulation.Simulation`
@@ -16,6 +16,10 @@ instance gets the very string Taichi would have made, and with it the same IR, t
 cache keys and the same error messages.  The source lines of each function are kept likewise
 (``inspect.getsourcelines`` scans the file each time).  Nothing else in Taichi is touched; on a
 Taichi whose internals differ the saving is skipped and everything works as before.
+
+:class:`CompileClock` (:data:`CLOCK`, installed by :func:`install_clock`) adds up the seconds
+Taichi spends making kernels ready, so that a run reports its compile apart from its stepping
+and tells a compile from a read of the offline cache.
 """
 
 from __future__ import annotations

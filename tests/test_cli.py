@@ -124,3 +124,27 @@ def test_export_writes_a_lammps_data_file_of_the_exact_state(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "taichi_shear.cli", "export", str(data),
                           "--lammps", str(tmp_path / "x.data")], capture_output=True, text=True)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_the_run_reports_its_compile_apart_and_says_when_kernels_came_from_the_cache(tmp_path):
+    """In a fresh offline cache the stepping kernel is compiled; the same run again reads it
+    from the cache and says so; the final line and summary.json give the compile apart from
+    the stepping, with the kernels compiled and read (jit.CompileClock)."""
+    env = {**os.environ, "TI_OFFLINE_CACHE_FILE_PATH": str(tmp_path / "cache")}
+    args = [sys.executable, "-m", "taichi_shear.cli", "run", "--n", "300", "--lx", "8", "--lz",
+            "6", "--h", "6", "--init", "linear", "--steps", "2000", "--series_every", "500",
+            "--profile_every", "500", "--figures", "false", "--overwrite", "--out",
+            str(tmp_path / "run")]
+    first, second = (subprocess.run(args, capture_output=True, text=True, env=env, timeout=600)
+                     for _ in range(2))
+    assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+    assert "compiling the stepping kernel" in first.stderr
+    assert "(compiled;" in first.stderr and "(from the cache)" not in first.stderr
+    assert "(from the cache)" in second.stderr
+    assert ", 0 from the cache)" in first.stdout and "0 kernels compiled" in second.stdout
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    t = summary["timings"]
+    assert t["kernels_compiled"] == 0 and t["kernels_from_cache"] >= 5 and t["jit_s"] > 0
+    assert summary["kernel_build"] == "quick"  # the suite's build (tests/conftest.py)
+    m = summary["machine"]
+    assert {"vendor", "instruction_sets", "numpy", "numpy_power_path", "libc"} <= set(m)
