@@ -119,30 +119,44 @@ _clock_installed = False
 def _first_launch(call):
     """call() with Taichi's log at its debug level going into a temporary file; returns
     (call's result, whether the kernel's code came from the offline cache).  Lines of that
-    log below Taichi's level before the call are dropped, the others go on to stderr."""
+    log below Taichi's level before the call are dropped, the others go on to stderr.  Where
+    stderr or the temporary file cannot be had, call() runs unwatched (counted as compiled)."""
     import tempfile
 
     from taichi import _logging
 
     level = next((lv for lv in _LEVELS if _logging.is_logging_effective(lv)), "warn")
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as log:
+    try:
+        sys.stderr.flush()
+        log = tempfile.TemporaryFile()
+    except (OSError, ValueError):  # no stderr, or no room for the log: run it unwatched
+        return call(), False
+    with log:
+        try:
+            saved = os.dup(2)
+        except OSError:
+            return call(), False
         os.dup2(log.fileno(), 2)
         _logging.set_logging_level("debug")
         try:
             result = call()
-        finally:
-            _logging.set_logging_level(level)
+        finally:  # stderr back, and what Taichi said at the user's level passed on, even on
+            _logging.set_logging_level(level)  # an error
             os.dup2(saved, 2)
             os.close(saved)
             log.seek(0)
             text = log.read().decode(errors="replace")
-    keep = _LEVELS[_LEVELS.index(level):]
-    for line in text.splitlines():
-        if not line.startswith("[") or line[1:2].lower() in {lv[0] for lv in keep}:
-            sys.stderr.write(line + "\n")
+            _pass_on(text, level)
     return result, FROM_CACHE in text
+
+
+def _pass_on(text: str, level: str) -> None:
+    """Write the lines of a captured Taichi log at ``level`` or above (and any line that is
+    not a log line) to stderr."""
+    keep = {lv[0] for lv in _LEVELS[_LEVELS.index(level):]}
+    for line in text.splitlines():
+        if not line.startswith("[") or line[1:2].lower() in keep:
+            sys.stderr.write(line + "\n")
 
 
 def install_clock() -> bool:
