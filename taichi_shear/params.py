@@ -242,10 +242,9 @@ KERNEL_BUILDS = ("auto", "full", "quick")
 QUICK_BUILD_WORK = 1e9
 """Sphere-steps (run.steps x scene.n) up to which run.kernels = "auto" compiles the kernels
 without Taichi's IR optimisations.  Measured on the paper's cell (docs/benchmarks.md, "Time to
-first result"): the cold compile of the free flight's kernel drops from ~19 s to ~3 s and its
-stepping slows by 10-30 %; at ~5e8 sphere-steps/s, 1e9 sphere-steps step in ~2 s, so a quick
-build costs at most ~0.6 s where the offline cache already holds the full one, and saves
-~16 s where it holds neither."""
+first result"): the cold compile of its 17 kernels drops from 25.6 s to 4.9 s and its stepping
+slows by 16 % (2.2e-10 s more a sphere-step), so a quick build costs at most ~0.5 s where the
+offline cache already holds the full one, and saves ~20 s where it holds neither."""
 
 
 @dataclass
@@ -275,8 +274,8 @@ class RunParams:
                      doc="auto: serial on a 1-thread CPU, parallel otherwise")
     kernels: str = spec("auto", str, choices=KERNEL_BUILDS,
                         doc="how Taichi compiles the kernels: full (its IR optimisations on) or "
-                            "quick (off: a cold compile of the paper's cell 3-6x shorter, a "
-                            "stepping 10-30 % slower, the same trajectory bit for bit); auto: "
+                            "quick (off: a cold compile of the paper's cell ~5x shorter, a "
+                            "stepping ~16 % slower, the same trajectory bit for bit); auto: "
                             "quick for runs of at most 1e9 sphere-steps (run.steps x scene.n), "
                             "full above; Taichi's TI_ADVANCED_OPTIMIZATION, where set, decides")
     max_overlap: float = spec(0.05, float, lo=0.0, hi=0.5, lo_open=True, unit="d",
