@@ -11,6 +11,11 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # reference with them off, here, and on, as users run, in a subprocess). Set
 # TI_ADVANCED_OPTIMIZATION=1 to test the users' build throughout.
 os.environ.setdefault("TI_ADVANCED_OPTIMIZATION", "0")
+# The suite's kernels go to an offline cache of their own: they fill over 100 MB, where Taichi
+# starts evicting its least recently used files, and would push the user's own runs' kernels
+# out of the default cache (~/.cache/taichi), so that the next run compiles again.
+os.environ.setdefault("TI_OFFLINE_CACHE_FILE_PATH",
+                      os.path.join(os.path.expanduser("~"), ".cache", "taichi-shear-tests"))
 
 
 def make_params(scene=None, contact=None, run=None):
