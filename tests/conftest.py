@@ -60,6 +60,36 @@ def departs():
     return check_departs
 
 
+# ------------------------------------------------------------------ compiled assembly
+ASM_DUMP = r"""
+import taichi as ti
+
+_init = ti.init
+def init(*a, **k):  # every (re-)init dumps its kernels' assembly into the working folder
+    k["offline_cache"] = False
+    k["print_kernel_asm"] = True
+    return _init(*a, **k)
+ti.init = init
+"""
+"""The head of a script whose kernels' x86-64 assembly Taichi dumps (print_kernel_asm, the
+offline cache off: every kernel compiled), as ``taichi_kernel_cpu_llvm_ir_optimized_asm_*.s``."""
+
+
+def run_asm_script(tmp_path, body: str) -> dict:
+    """Run ASM_DUMP + ``body`` in a process of its own (Taichi's options are fixed when it
+    starts) in ``tmp_path``; returns the JSON its last output line holds."""
+    import json
+    import subprocess
+    import sys
+
+    script = tmp_path / "codegen.py"  # a file: Taichi reads a kernel's source
+    script.write_text(ASM_DUMP + body)
+    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
 # ------------------------------------------------------------------ pytest-xdist workers
 # The README's test command runs a worker per core (pytest-xdist, `-n auto`): most tests use one core
 # (compiling kernels, one thread stepping, EKT solves). A test marked `whole_machine` needs

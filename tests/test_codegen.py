@@ -11,12 +11,10 @@ which lets LLVM contract the multiply-add, must show an FMA instruction on a CPU
 call of exp, or the checks could not fail.
 """
 
-import json
 import platform
-import subprocess
-import sys
 
 import pytest
+from conftest import run_asm_script
 
 pytestmark = pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
                                 reason="reads x86-64 assembly")
@@ -24,13 +22,6 @@ pytestmark = pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "am
 SCRIPT = r"""
 import glob, json, os, re
 import taichi as ti
-
-_init = ti.init
-def init(*a, **k):  # every (re-)init dumps its kernels' assembly
-    k["offline_cache"] = False
-    k["print_kernel_asm"] = True
-    return _init(*a, **k)
-ti.init = init
 
 FMA = re.compile(r"^\s*v?f(n?)m(add|sub)\w*\s", re.M)
 LIBM = re.compile(r"\b(exp|log|pow|sin|cos|tan|atan2?|cbrt|expm1|log1p|sqrt)f?(@PLT)?\b")
@@ -89,12 +80,7 @@ def _cpu_has_fma() -> bool:
 
 
 def test_the_kernels_hold_no_fused_multiply_add_and_call_no_maths_library(tmp_path):
-    script = tmp_path / "codegen.py"  # a file: Taichi reads a kernel's source
-    script.write_text(SCRIPT)
-    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    found = json.loads(r.stdout.strip().splitlines()[-1])
+    found = run_asm_script(tmp_path, SCRIPT)
     assert found["engine"]["files"] >= 10, found  # the schedules' kernels were dumped
     assert found["engine"]["fma"] == 0, found
     assert found["engine"]["libm_calls"] == 0, found

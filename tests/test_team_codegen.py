@@ -11,12 +11,10 @@ instruction; the same writes as ``+=`` must hold some, or the check could not fa
 The assembly is read from Taichi's own dump (``print_kernel_asm``, offline cache off), in a
 process of its own (the options are fixed when Taichi starts); x86-64 only."""
 
-import json
 import platform
-import subprocess
-import sys
 
 import pytest
+from conftest import run_asm_script
 
 pytestmark = pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
                                 reason="reads x86-64 assembly (the lock prefix)")
@@ -24,13 +22,6 @@ pytestmark = pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "am
 SCRIPT = r"""
 import glob, json, re
 import taichi as ti
-
-_init = ti.init
-def init(*a, **k):  # every (re-)init of the driver's backend dumps its kernels' assembly
-    k["offline_cache"] = False
-    k["print_kernel_asm"] = True
-    return _init(*a, **k)
-ti.init = init
 
 from taichi_shear.params import Params
 from taichi_shear.simulation import Simulation
@@ -93,12 +84,7 @@ print(json.dumps(locks))
 
 
 def test_one_members_writes_compile_to_no_locked_instruction(tmp_path):
-    script = tmp_path / "codegen.py"  # a file: Taichi reads a kernel's source
-    script.write_text(SCRIPT)
-    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    locks = json.loads(r.stdout.strip().splitlines()[-1])
+    locks = run_asm_script(tmp_path, SCRIPT)
     assert set(locks) == {"member_writes", "shared_writes"}, locks  # both kernels were dumped
     assert locks["shared_writes"] >= 4  # the control: += and the atomic binning are locked
     assert locks["member_writes"] == 0, locks
