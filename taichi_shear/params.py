@@ -94,6 +94,31 @@ def parse_angle(value: Any, name: str) -> float:
     raise ParameterError(f"{name} = {value!r} must be a number (rad) or a string like 'pi/5'")
 
 
+EXACT_FLOAT_INT = 2**53
+"""Integers below this in magnitude are exact as doubles: a count written as 1e6 is taken
+from its float only there."""
+
+
+def _int_from_text(low: str, name: str, value: str) -> int:
+    """An integer parameter from command-line text: exactly, as Python's int reads it (any
+    size, so the checks of its range see the very number); a float form such as 1e6 only
+    where it is a whole number below EXACT_FLOAT_INT, where its float holds it exactly."""
+    try:
+        return int(low)
+    except ValueError:
+        pass
+    try:
+        f = float(low)
+    except ValueError:
+        _bad(name, value, int)
+    if not f.is_integer():
+        _bad(name, value, int)
+    if abs(f) >= EXACT_FLOAT_INT:
+        raise ParameterError(f"{name} = {value!r}: write this integer in full digits (as a "
+                             f"float it is exact only below 2^53)")
+    return int(f)
+
+
 def _coerce(value: Any, m: dict, name: str, from_text: bool) -> Any:
     """Check (TOML) or convert (CLI text) one value to the field's type."""
     kind = m["kind"]
@@ -112,10 +137,7 @@ def _coerce(value: Any, m: dict, name: str, from_text: bool) -> Any:
                 return False
             raise ParameterError(f"{name} = {value!r} must be true or false")
         if kind is int:
-            try:
-                return int(float(low)) if float(low).is_integer() else _bad(name, value, kind)
-            except ValueError:
-                _bad(name, value, kind)
+            return _int_from_text(low, name, value)
         if kind is float:
             try:
                 return float(low)

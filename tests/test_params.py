@@ -169,3 +169,25 @@ def test_the_kernels_build_follows_the_run_size_and_taichis_variable(monkeypatch
     assert not build(10**9, "full").optimised_kernels()
     with pytest.raises(Exception, match="run.kernels"):
         build(100, "fast")
+
+
+def test_integers_from_the_command_line_are_read_exactly():
+    """An integer flag is read by int(), at any size: the documented largest seed is taken,
+    one above it is refused by the range check naming the very number, 2^53 + 1 keeps its last
+    digit; a float form is taken only where it is exact (1e6), else refused with a message."""
+    import argparse
+
+    from taichi_shear.params import ParameterError, parameter_option
+
+    ap = argparse.ArgumentParser(exit_on_error=False)
+    parameter_option(ap, "--seed", "scene.seed")
+    parameter_option(ap, "--steps", "run.steps")
+    assert ap.parse_args(["--seed", "9223372036854775807"]).seed == 2**63 - 1
+    assert ap.parse_args(["--seed", "9007199254740993"]).seed == 2**53 + 1
+    assert ap.parse_args(["--steps", "1e6"]).steps == 10**6
+    with pytest.raises(argparse.ArgumentError, match="9223372036854775808 is outside"):
+        ap.parse_args(["--seed", "9223372036854775808"])
+    with pytest.raises((argparse.ArgumentError, ParameterError), match="full digits"):
+        ap.parse_args(["--seed", "1e17"])
+    with pytest.raises((argparse.ArgumentError, ParameterError), match="an integer"):
+        ap.parse_args(["--steps", "2.5"])
