@@ -153,7 +153,10 @@ def cmd_movie(argv: list[str]) -> int:
     parameter_option(ap, "--color", "run.movie_color", help_text="colouring of the frames")
     ap.add_argument("--size", default="1280x720", help="WIDTHxHEIGHT in pixels")
     ap.add_argument("--fps", type=int, default=20)
-    ap.add_argument("--out", default=None, help="MP4 path (default RUN_DIR/movie_VIEW.mp4)")
+    ap.add_argument("--out", default=None,
+                    help="MP4 path (default RUN_DIR/snapshots_VIEW.mp4: never the live "
+                         "viewer's movie_VIEW.mp4)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing MP4")
     parameter_option(ap, "--arch", "run.arch")
     parameter_option(ap, "--precision", "run.precision", help_text="precision of the renderer")
     parameter_option(ap, "--threads", "run.threads", default=2,
@@ -170,7 +173,11 @@ def cmd_movie(argv: list[str]) -> int:
     from . import backend
 
     backend.init(args.arch, args.precision, args.threads)
-    out = args.out or os.path.join(args.run_dir, f"movie_{args.view}.mp4")
+    out = args.out or os.path.join(args.run_dir, f"snapshots_{args.view}.mp4")
+    if os.path.exists(out) and not args.overwrite:
+        print(f"taichi-shear movie: error: {out} exists: --overwrite to replace it, or --out "
+              f"elsewhere", file=sys.stderr)
+        return 2
     try:
         n = movie_from_snapshots(args.run_dir, out, args.view, args.color, width, height,
                                  args.fps)

@@ -34,7 +34,8 @@ RUN_FILES = ("summary.json", CHECKPOINT, "live.json", "last_good.npz", "final_st
              "final_state.vtk", "profile.csv", "profile.npz", "profile.png", "timeseries.csv",
              "timeseries.npz", "temperature.png", "latest.png", "profiles_ekt.png", "history.csv",
              "history.npz", "history.png")
-"""The files a run writes into its folder (besides movie_<view>.mp4 and snapshots/; a sweep's
+"""The files a run writes into its folder (besides movie_<view>.mp4, snapshots/ and the
+movies made from them, snapshots_<view>.mp4; a sweep's
 run.log and worker.json are the sweep's, and stay)."""
 
 
@@ -43,7 +44,8 @@ def run_files(out: str) -> list[str]:
     if not os.path.isdir(out):
         return []
     names = sorted(os.listdir(out))
-    return [n for n in names if n in RUN_FILES or (n.startswith("movie_") and n.endswith(".mp4"))
+    return [n for n in names if n in RUN_FILES
+            or (n.startswith(("movie_", "snapshots_")) and n.endswith(".mp4"))
             or (n == "snapshots" and os.path.isdir(os.path.join(out, n)))]
 
 

@@ -303,3 +303,16 @@ def test_bench_runs_no_lammps_script_it_was_not_given(tmp_path, monkeypatch):
     assert find_lammps_bench(str(planted)) == str(planted / "bench.sh")
     with pytest.raises(FileNotFoundError, match="no LAMMPS bench script"):
         find_lammps_bench(str(tmp_path / "nowhere"))
+
+
+def test_a_runs_own_files_include_its_movies_and_nothing_else(tmp_path):
+    """run --overwrite removes a run's own files only (runner.run_files): its movies, the live
+    viewer's and those made from its snapshots, count; a user's other files do not."""
+    from taichi_shear.runner import run_files
+
+    for name in ("summary.json", "movie_side.mp4", "snapshots_oblique.mp4", "notes.txt",
+                 "my_movie.mp4", "snapshots_backup.txt"):
+        (tmp_path / name).write_text("x")
+    (tmp_path / "snapshots").mkdir()
+    assert run_files(str(tmp_path)) == ["movie_side.mp4", "snapshots", "snapshots_oblique.mp4",
+                                        "summary.json"]

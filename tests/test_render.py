@@ -104,11 +104,17 @@ def test_live_frames_during_a_run_and_no_display_needed(tmp_path):
     reader.close()
     assert n == 6  # steps 500, 1000, ..., 3000
     assert (out / "latest.png").stat().st_size > 0
-    m = subprocess.run([sys.executable, "-m", "taichi_shear.cli", "movie", str(out), "--view",
-                        "wall_bottom", "--color", "status", "--size", "160x120"],
-                       capture_output=True, text=True, env=env, timeout=600)
+    live = (out / "movie_side.mp4").read_bytes()
+    movie = [sys.executable, "-m", "taichi_shear.cli", "movie", str(out), "--view", "side",
+             "--color", "status", "--size", "160x120"]
+    m = subprocess.run(movie, capture_output=True, text=True, env=env, timeout=600)
     assert m.returncode == 0, m.stderr
-    assert "3 frames" in m.stdout
+    assert "3 frames" in m.stdout and (out / "snapshots_side.mp4").stat().st_size > 0
+    assert (out / "movie_side.mp4").read_bytes() == live  # the live viewer's movie is kept
+    again = subprocess.run(movie, capture_output=True, text=True, env=env, timeout=600)
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+    assert subprocess.run(movie + ["--overwrite"], capture_output=True, text=True, env=env,
+                          timeout=600).returncode == 0
 
 
 def test_profile_and_history_plots(tmp_path):
