@@ -107,6 +107,10 @@ def load_sweep(path: str, results: str | None = None
     if not isinstance(results, str) or not results or "\0" in results:
         raise ParameterError(f"{path}: results = {results!r} must be a folder path")
     base = _table(data.get("base", {}), f"{path}: [base]")
+    typo = set(base) - set(SECTIONS)
+    if typo:  # never silently ignored: the cases would run without it
+        raise ParameterError(f"{path}: [base] has unknown keys {sorted(typo)}; allowed: "
+                             f"{', '.join(SECTIONS)}")
     cases, names = [], set()
     for i, case in enumerate(data.get("case", [])):
         case = _table(case, f"{path}: [[case]] number {i + 1}")

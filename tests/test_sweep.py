@@ -185,6 +185,7 @@ def test_a_changed_case_is_refused_then_restarted_on_request(tmp_path):
     ('[[case]]\nname = "a\\u0000b"\n', "not allowed"),
     ('[[case]]\nname = 5\n', "not allowed"),
     ('[[case]]\nname = "a"\ncontact = 5\n', "must be a table"),
+    ('[base]\ncontcat = { e = 0.95 }\n[[case]]\nname = "a"\n', r"\[base\] has unknown keys \['contcat'\]"),
     ('[[case]]\nname = "a"\ncontact = { e = 0.5\n', "not valid TOML"),
     ('[cluster]\nkind = "k8s"\n[[case]]\nname = "a"\n', "cluster.kind"),
     ('[cluster]\nkind = "local"\ncores = 4\n[[case]]\nname = "a"\n', "cluster.cores"),
