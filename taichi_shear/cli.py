@@ -256,6 +256,9 @@ COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        if argv and argv[0] not in ("-h", "--help"):
+            print(f"taichi-shear: unknown command {argv[0]!r}; the commands are "
+                  f"{', '.join(COMMANDS)}", file=sys.stderr)
         print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep,view,export} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
               "  bench   time the paper's cell against LAMMPS (taichi-shear bench --help)\n"

@@ -148,3 +148,9 @@ def test_the_run_reports_its_compile_apart_and_says_when_kernels_came_from_the_c
     assert summary["kernel_build"] == "quick"  # the suite's build (tests/conftest.py)
     m = summary["machine"]
     assert {"vendor", "instruction_sets", "numpy", "numpy_power_path", "libc"} <= set(m)
+
+
+def test_an_unknown_command_is_named_with_the_commands_there_are():
+    r = run_cli("frobnicate")
+    assert r.returncode == 2
+    assert "unknown command 'frobnicate'" in r.stderr and "run, bench, params" in r.stderr
