@@ -1,5 +1,5 @@
 """``taichi-shear bench --arch gpu`` (or ``--device-check`` on any arch): the GPU path checked and
-timed in one call, so that a session lent a device spends its minutes on one prepared run.
+timed in one call, so that a short loan of a GPU is spent on one prepared run.
 
 1. **Agreement** (:func:`agreement`): the paper's cell (the bench's start: lattice, linear
    profile, seed 12345, e = 0.7, f64) run ``steps`` steps twice from the same state: on the

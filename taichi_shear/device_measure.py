@@ -1,4 +1,4 @@
-"""The shear cell's measurements taken on the device (issue 16, item 1).
+"""The shear cell's measurements taken on the device.
 
 :class:`DeviceSampler` does, in Taichi kernels on the engine's own fields, what
 :class:`taichi_shear.observers.Measurements` does on NumPy snapshots: at a series sample the

@@ -49,7 +49,7 @@ class Integrator:
         :meth:`drift_busy` and the contacts), so a quiet sphere's drift reads x, v and that
         byte, not its 48 bytes of force and acceleration: the drift streams every sphere
         through memory each step, and the step-by-step schedule ran 1.2-1.37x faster so, from
-        the paper's cell to N = 10^6 (docs/benchmarks.md, session 19).  A flag of 0 on a
+        the paper's cell to N = 10^6 (docs/benchmarks.md).  A flag of 0 on a
         sphere with neither (after a load) only sends it down the full update, which gives it
         the same values.  ``quiet`` says which path it took (the free flight of freeflight.py
         leaves a quiet sphere alone until something can change that)."""

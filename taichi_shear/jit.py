@@ -7,7 +7,7 @@ is transformed.  The LLVM code is reused from Taichi's offline cache when the co
 seen before.  Part of that front end is Taichi 1.7 formatting, for every node of every kernel,
 the source excerpt with caret marks that a compile error would print
 (``ASTTransformerContext.get_pos_info``, a ``TextWrapper`` per node), error or not: measured
-here (docs/benchmarks.md, session 10), keeping those texts cut the set-up of 18 simulations
+here (docs/benchmarks.md), keeping those texts cut the set-up of 18 simulations
 from 35.3 s to 29.9 s (warm offline cache).
 
 :func:`share_source_positions` keeps one copy of each such text per place in the source: the

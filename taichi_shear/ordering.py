@@ -11,7 +11,7 @@ Why sort: a pair's partner is read from memory at its slot.  In a lattice start,
 touch sit close in memory; a sheared flow mixes them (after a few tens of d/V neighbours are
 anywhere in memory) and at large N most partner reads then miss the caches.  On this project's
 2-core machine a 200,000-sphere cell ran 1.3x slower with the spheres in random order than
-sorted (docs/benchmarks.md, session 8), and 1.8-2.3x slower than in lattice order in an A/B run
+sorted (docs/benchmarks.md), and 1.8-2.3x slower than in lattice order in an A/B run
 on the loaded machine.  :meth:`SphereOrder.sort_spheres` puts them
 back in the order of bins of ``SORT_BIN`` across y, then x, then z (y outermost: the team's
 shares of slots become slabs in y, so its members' partners are mostly their own), as LAMMPS's

@@ -6,7 +6,7 @@ asks the value whether it is a kernel (``hasattr(value, "_is_wrapped_kernel")``)
 made of parts (:class:`taichi_shear.engine.Engine` has eight data-oriented classes in its MRO)
 runs that function once per class for each read, and the ``hasattr`` on a data-oriented value
 (the neighbour list, the engine) runs the whole chain again and ends in an AttributeError.
-Measured here (docs/benchmarks.md, session 13): ``engine.order`` 5.3 us, ``sampler.eng``
+Measured here (docs/benchmarks.md): ``engine.order`` 5.3 us, ``sampler.eng``
 8.6 us, ~340 of these calls per kernel launch of ``Simulation.run``, about 0.3 ms a launch of
 1000 steps, a tenth of the paper's cell's stepping time with the free flight.
 

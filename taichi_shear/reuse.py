@@ -3,7 +3,7 @@
 Why: Taichi compiles the kernels of a ``@ti.data_oriented`` object per object, and its offline
 cache keys a compiled kernel on the identity of the fields it touches (their SNode ids, which
 only ever grow in a process).  So every new engine is compiled again: measured here
-(docs/benchmarks.md, session 10), a second 412-sphere engine of the very same configuration
+(docs/benchmarks.md), a second 412-sphere engine of the very same configuration
 in one process took 15.6 s to set up with an empty offline cache (25.2 s for the first), and
 an engine that was allocated after one more unrelated field missed the offline cache a
 previous process had filled (22.2 s against 4.7 s).  A sweep's worker that runs case after

@@ -3,7 +3,7 @@
 compare-and-swap loop), which one thread's serialized kernel demotes to a plain add.  The
 writes that one member alone makes (the closing kick, its force and spill buffers, its wall
 sums, member 0's binning) are written as plain loads and stores, so that the team's kernel
-with one member runs as fast as one thread's (docs/benchmarks.md, session 20; the rules in
+with one member runs as fast as one thread's (docs/benchmarks.md; the rules in
 docs/architecture.md).  Each function is compiled here inside a parallel loop of one working
 slot per member, as the team's kernel calls it, and its assembly must hold no locked
 instruction; the same writes as ``+=`` must hold some, or the check could not fail.

@@ -1,4 +1,4 @@
-"""The dashpot's velocity on the paper's cell (issue 12, item 6): the runs of
+"""The dashpot's velocity on the paper's cell: the runs of
 examples/dashpot/sweep.toml, "predicted" (the default) against "half_step" (LAMMPS's choice),
 seed by seed.
 

@@ -1,4 +1,4 @@
-"""taichi-shear against LAMMPS from the same state (issue 12, item 7).
+"""taichi-shear against LAMMPS from the same state.
 
     python examples/lammps_crosscheck/crosscheck.py STATE.npz [--steps 2500000]
         [--replicas 3] [--every 1000] [--ranks 2] [--dashpot half_step] [--out DIR]

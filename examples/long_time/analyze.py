@@ -1,4 +1,4 @@
-"""The long-time state of a shear-cell run from its profile history (issue 12, items 3-5):
+"""The long-time state of a shear-cell run from its profile history:
 where the dense layers sit and whether they move or merge, whether the slip, the core and T
 still drift, and the momentum balance that ties the slices' shear stress to the walls'.
 

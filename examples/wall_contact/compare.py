@@ -1,4 +1,4 @@
-"""The two readings of the wall-contact model side by side (issue 12, item 2), psi = pi/5.
+"""The two readings of the wall-contact model side by side, psi = pi/5.
 
     python examples/wall_contact/compare.py [--ewall results/wall_contact]
         [--default results/paper] [--out results/wall_contact/figures]
