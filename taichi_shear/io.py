@@ -12,6 +12,7 @@ killed run never leaves a half-written file behind.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import platform
@@ -174,7 +175,13 @@ ARITHMETIC_FLAGS = ("sse2", "sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq
 def machine_info() -> dict:
     """What ran it: host, processor, cores, Python, and what decides whether two runs may be
     compared bit for bit (docs/physics.md, "Bit for bit across machines"): the CPU's vendor,
-    model and arithmetic instruction sets, NumPy's SIMD level on this CPU, the C library."""
+    model and arithmetic instruction sets, NumPy's SIMD level on this CPU, the C library.
+    Read once per process (every checkpoint's meta holds it): a copy each call."""
+    return dict(_machine_info())
+
+
+@functools.lru_cache(maxsize=1)
+def _machine_info() -> dict:
     import numpy as np
 
     cpu = _cpu_fields()
@@ -189,7 +196,7 @@ def machine_info() -> dict:
         "node": platform.node(),
         "processor": cpu.get("model name", platform.processor() or "unknown"),
         "vendor": cpu.get("vendor_id", "unknown"),
-        "instruction_sets": [f for f in ARITHMETIC_FLAGS if f in cpu.get("flags", "").split()],
+        "instruction_sets": tuple(f for f in ARITHMETIC_FLAGS if f in cpu.get("flags", "").split()),
         "numpy": np.__version__,
         "numpy_power_path": numpy_simd,
         "libc": " ".join(platform.libc_ver()).strip() or "unknown",
