@@ -62,21 +62,32 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ekt: error: --out {args.out!r} cannot be created: {exc.strerror or exc}",
               file=sys.stderr)
         return 2
-    rows = []
-    for r in results:
-        tag = f"ekt_e{r.e:g}_{r.bc}"
-        write_result(os.path.join(args.out, tag), r, summary(r))
-        rows.append(summary(r))
-        state = "ok" if r.success else f"FAILED ({r.message})"
-        print(f"e = {r.e:g}: {state}; s/p = {r.s_over_p:.4f}, p = {r.p:.4g}, u_w = {r.u_w:.4f}")
-    write_json(os.path.join(args.out, "ekt_summary.json"), rows)
-    if not args.no_figure:
-        from .plots import plot_ekt
-
-        plot_ekt(os.path.join(args.out, "ekt_profiles.png"), results)
+    try:
+        write_outputs(args.out, results, not args.no_figure)
+    except OSError as exc:  # the disk is full, the folder went away, ...
+        print(f"ekt: I/O error: {exc}; the outputs in {args.out} are incomplete (each file "
+              f"there is whole: they are written atomically)", file=sys.stderr)
+        return 4
     print(f"{len(results)} case(s) in {time.perf_counter() - t0:.2f} s; outputs in {args.out}")
     return 0 if all(r.success for r in results) else 1
 
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def write_outputs(out: str, results: list, figure: bool) -> None:
+    """Each case's profile table, ekt_summary.json and (``figure``) ekt_profiles.png in
+    ``out``; a case's line on stdout as it is written."""
+    rows = []
+    for r in results:
+        tag = f"ekt_e{r.e:g}_{r.bc}"
+        write_result(os.path.join(out, tag), r, summary(r))
+        rows.append(summary(r))
+        state = "ok" if r.success else f"FAILED ({r.message})"
+        print(f"e = {r.e:g}: {state}; s/p = {r.s_over_p:.4f}, p = {r.p:.4g}, u_w = {r.u_w:.4f}")
+    write_json(os.path.join(out, "ekt_summary.json"), rows)
+    if figure:
+        from .plots import plot_ekt
+
+        plot_ekt(os.path.join(out, "ekt_profiles.png"), results)

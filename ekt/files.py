@@ -20,13 +20,44 @@ TMP_PREFIX = ".tmp-"
 """Prefix of the temporary files of :func:`atomic_open` (a killed writer may leave one)."""
 
 
+_GUARDS: dict = {}
+"""A token -> (folder, check): ``check()`` is called before every write into the folder (an
+absolute path) or below it; a run's folder lock (taichi_shear.io.FolderLock) raises there if
+the folder was removed or taken."""
+
+
+def guard_folder(folder: str, check) -> object:
+    """Call ``check()`` before each :func:`atomic_open` in ``folder`` or below, until
+    :func:`unguard_folder` with the token returned; it raises to refuse the write."""
+    token = object()
+    _GUARDS[token] = (os.path.abspath(folder), check)
+    return token
+
+
+def unguard_folder(token) -> None:
+    _GUARDS.pop(token, None)
+
+
+def _check_guards(folder: str) -> None:
+    for root, check in list(_GUARDS.values()):
+        if folder == root or folder.startswith(root + os.sep):
+            check()
+
+
 @contextmanager
 def atomic_open(path: str, mode: str = "w", newline: str | None = None):
     """Open a temporary file beside ``path``; on success it replaces ``path`` in one step.
-    The file gets the permissions the umask gives a new file (mkstemp alone gives 0600)."""
+    The file gets the permissions the umask gives a new file (mkstemp alone gives 0600).
+    A guarded folder (:func:`guard_folder`) is checked first: a run never re-creates a folder
+    that was removed under it, nor writes into one another run has taken."""
     folder = os.path.dirname(os.path.abspath(path))
+    _check_guards(folder)
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.basename(path))
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.basename(path))
+    except FileNotFoundError:
+        _check_guards(folder)
+        raise
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, mode, **({} if "b" in mode else {"newline": newline})) as fh:
@@ -34,9 +65,11 @@ def atomic_open(path: str, mode: str = "w", newline: str | None = None):
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, FileNotFoundError):
+            _check_guards(folder)  # the folder went away during the write: say so if guarded
         raise
 
 
@@ -56,18 +89,35 @@ def _umask() -> int:
 
 
 def write_json(path: str, data: dict) -> None:
+    """``data`` as strict JSON (RFC 8259: a NaN or infinity is written as null), atomically."""
     with atomic_open(path) as fh:
-        json.dump(data, fh, indent=2, sort_keys=False, default=_jsonable)
+        fh.write(json_text(data, indent=2))
         fh.write("\n")
 
 
-def _jsonable(obj):
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
+def json_text(data, indent: int | None = None) -> str:
+    """``data`` as strict JSON text, which every parser reads (JavaScript's JSON.parse, jq):
+    NumPy numbers and arrays become numbers and lists, a NaN or infinity becomes null (a value
+    not measured), any other object its str."""
+    return json.dumps(strict(data), indent=indent, allow_nan=False)
+
+
+def strict(obj):
+    """``obj`` with every value made JSON's own: see :func:`json_text`."""
+    if isinstance(obj, dict):
+        return {str(k): strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
+        return strict(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if obj is None or isinstance(obj, str):
+        return obj
     return str(obj)
 
 
@@ -77,12 +127,12 @@ def write_table(path_base: str, columns: dict[str, np.ndarray], header: dict) ->
     names = list(columns)
     table = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
     with atomic_open(path_base + ".csv") as fh:
-        fh.write("# " + json.dumps(header, default=_jsonable) + "\n")
+        fh.write("# " + json_text(header) + "\n")
         fh.write(",".join(names) + "\n")
         for row in table:
             fh.write(",".join(f"{val:.10g}" for val in row) + "\n")
     with atomic_open(path_base + ".npz", "wb") as fh:
-        np.savez(fh, header=json.dumps(header, default=_jsonable), **columns)
+        np.savez(fh, header=json_text(header), **columns)
 
 
 def save_figure(fig, path: str, dpi: int = 110) -> None:

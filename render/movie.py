@@ -99,20 +99,39 @@ class LiveViewer:
 def movie_from_snapshots(run_dir: str, out: str, view: str = "side", coloring: str = "vx",
                          width: int = 1280, height: int = 720, fps: int = FPS) -> int:
     """Render every saved snapshot of ``run_dir`` into the MP4 ``out``; returns the frame count."""
+    import tempfile
+
+    from ekt.files import TMP_PREFIX, _umask
     from taichi_shear.folder import RunFolder
-    from taichi_shear.io import read_xyz
+    from taichi_shear.io import StateFileError, check_writable_folder, read_xyz
 
     folder = RunFolder(run_dir)
     files = folder.snapshots()
     if not files:
         raise FileNotFoundError(f"no snapshots in {run_dir}/snapshots (run with "
                                 f"--snapshot_every N to save them)")
-    renderer = Renderer(folder.scene(), width, height)
-    writer = MovieWriter(out, fps)
+    scene = folder.scene()
+    renderer = Renderer(scene, width, height)
+    folder_out = os.path.dirname(os.path.abspath(out))
+    check_writable_folder(folder_out, "the movie's folder")
+    # written beside its name and renamed when whole: a failure leaves no half movie, and an
+    # earlier movie of that name stays until the new one is complete
+    fd, tmp = tempfile.mkstemp(dir=folder_out, prefix=TMP_PREFIX, suffix=".mp4")
+    os.close(fd)
     try:
-        for f in files:
-            _, x, v, _ = read_xyz(f)
-            writer.append(renderer.frame(x, v, view, coloring))
+        writer = MovieWriter(tmp, fps)
+        try:
+            for f in files:
+                _, x, v, _ = read_xyz(f)
+                if x.shape != scene.x.shape:
+                    raise StateFileError(f"{f}: {len(x)} spheres, the run's scene has "
+                                         f"{len(scene.x)}")
+                writer.append(renderer.frame(x, v, view, coloring))
+        finally:
+            writer.close()
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, out)
     finally:
-        writer.close()
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     return writer.frames

@@ -124,15 +124,17 @@ def sphere_colors(x: np.ndarray, v: np.ndarray, n_flow: int, h: float, coloring:
 
 
 def add_colorbar(img: np.ndarray, bar) -> np.ndarray:
-    """Append a vertical colour bar with its label and range to the right of the image."""
+    """Append a COLORBAR_PX wide strip to the right of the image: the vertical colour bar with
+    its label and range, or white where the colouring has none (bar None), so that every frame
+    of a movie has one size."""
+    h = img.shape[0]
+    strip = np.full((h, COLORBAR_PX, 3), 255, np.uint8)
     if bar is None:
-        return img
+        return np.concatenate([img, strip], axis=1)
     import matplotlib
     from PIL import Image, ImageDraw
 
     label, lo, hi, cmap = bar
-    h = img.shape[0]
-    strip = np.full((h, COLORBAR_PX, 3), 255, np.uint8)
     top, bottom = int(0.1 * h), int(0.9 * h)
     ramp = matplotlib.colormaps[cmap](np.linspace(1, 0, bottom - top))[:, :3]
     strip[top:bottom, 8:26] = (ramp[:, None, :] * 255).astype(np.uint8)
@@ -144,19 +146,29 @@ def add_colorbar(img: np.ndarray, bar) -> np.ndarray:
     return np.concatenate([img, np.asarray(pil)], axis=1)
 
 
+MIN_SCENE_PX = 16
+"""Fewest pixels across the scene itself, beside the colour bar's strip."""
+
+
 class Renderer:
-    """Frames of one scene at a fixed size (one Taichi image field, reused frame to frame)."""
+    """Frames of one scene of ``width`` x ``height`` pixels, the colour bar's COLORBAR_PX wide
+    strip included (one Taichi image field, reused frame to frame)."""
 
     def __init__(self, scene, width: int = 1280, height: int = 720):
         from .raster import Raster
 
-        self.scene, self.width, self.height = scene, int(width), int(height)
+        if int(width) < COLORBAR_PX + MIN_SCENE_PX or int(height) < MIN_SCENE_PX:
+            raise ValueError(f"a frame of {width}x{height} pixels is too small: allowed width "
+                             f">= {COLORBAR_PX + MIN_SCENE_PX}, height >= {MIN_SCENE_PX}")
+        self.scene, self.frame_width, self.height = scene, int(width), int(height)
+        self.width = self.frame_width - COLORBAR_PX  # the scene's part of the frame
         self.h = scene.gap
         self.raster = Raster(self.width, self.height, 9 * len(scene.x))
 
-    def frame(self, x: np.ndarray, v: np.ndarray, view: str = "side", coloring: str = "vx",
-              colorbar: bool = True) -> np.ndarray:
-        """(height, width [+ bar], 3) uint8 image of all spheres at positions x, velocities v."""
+    def frame(self, x: np.ndarray, v: np.ndarray, view: str = "side",
+              coloring: str = "vx") -> np.ndarray:
+        """(height, width, 3) uint8 image of all spheres at positions x, velocities v, with the
+        colour bar at its right."""
         sc = self.scene
         cam, offsets, mask = view_setup(view, sc.box, sc.y_lo, sc.y_hi, self.h, self.width,
                                         self.height)
@@ -175,4 +187,4 @@ class Renderer:
             on &= cam_pts[:, 2] > 1e-3
         img = self.raster.draw(cam_pts[on], cols[on], np.full(on.sum(), 0.5), cam.perspective,
                                focal, cam.scale)
-        return add_colorbar(img, bar) if colorbar else img
+        return add_colorbar(img, bar)

@@ -16,6 +16,14 @@ The names a simulation script needs (README, "Scripts"; examples/script_api.py):
 
 __version__ = "0.1.0"
 
+import os as _os  # noqa: E402
+
+# Taichi prints a banner on stdout when imported; a command's stdout holds its own output only
+# (taichi-shear params > file).  ENABLE_TAICHI_HEADER_PRINT=1 in the environment brings it back.
+# (Redirecting stdout during the import would not do: Taichi would then take the process for a
+# notebook and wrap every kernel launch.)
+_os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+
 from .params import ParameterError, Params, load_toml  # noqa: E402,F401
 
 _LAZY = {

@@ -5,6 +5,9 @@ Nothing in the package initialises Taichi or allocates fields at import time; th
 """
 
 
+import contextlib
+import sys
+
 import taichi as ti
 
 from . import jit, reuse
@@ -39,6 +42,14 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
     reuse.forget()  # ti.init drops every field: no kept engine survives it
     ti_arch = _pick_gpu() if arch == "gpu" else {"cpu": ti.cpu, "cuda": ti.cuda,
                                                   "vulkan": ti.vulkan}[arch]
+    with contextlib.redirect_stdout(sys.stderr):  # its "Starting on arch" line
+        _ti_init(ti_arch, precision, threads, offline_cache, debug)
+    _current = dict(want)
+    _current["backend"] = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    return _current
+
+
+def _ti_init(ti_arch, precision: str, threads: int, offline_cache: bool, debug: bool) -> None:
     ti.init(
         arch=ti_arch,
         default_fp=PRECISIONS[precision],
@@ -48,9 +59,6 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int = 1,
         debug=bool(debug),
         log_level=ti.WARN,
     )
-    _current = dict(want)
-    _current["backend"] = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
-    return _current
 
 
 def optimise_kernels(on: bool) -> None:

@@ -440,6 +440,30 @@ def measure_launch_costs(n: int = 3472, reps: int = 2000) -> dict:
     return out
 
 
+BENCH_BOUNDS = {"steps": (1, 10**9), "equil": (0, 10**9), "repeats": (1, 1000),
+                "n": (1, 10**7), "busy": (0, 256), "check_steps": (1, 10**9),
+                "check_n": (1, 10**7)}
+"""The allowed range of each whole-number flag of ``taichi-shear bench`` (--check-steps is
+check_steps)."""
+
+
+def check_args(args) -> None:
+    """Refuse flags outside BENCH_BOUNDS and a --sizes that is not whole numbers >= 1,
+    naming the flag and its range (ValueError), before anything is timed."""
+    for name, (lo, hi) in BENCH_BOUNDS.items():
+        value = getattr(args, name)
+        if not lo <= value <= hi:
+            raise ValueError(f"--{name.replace('_', '-')} {value} is outside the allowed "
+                             f"range [{lo}, {hi}]")
+    try:
+        sizes = [int(t) for t in args.sizes.split(",") if t.strip()]
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1 or max(sizes) > BENCH_BOUNDS["n"][1]:
+        raise ValueError(f"--sizes {args.sizes!r} must be whole numbers in [1, "
+                         f"{BENCH_BOUNDS['n'][1]}] separated by commas")
+
+
 def main(argv: list[str] | None = None) -> int:
     from .params import parameter_option
 
@@ -507,6 +531,11 @@ def main(argv: list[str] | None = None) -> int:
                          "mixes them): with --sort-every 0 the cost of an unsorted memory")
     ap.add_argument("--jit-probe", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    try:
+        check_args(args)
+    except ValueError as exc:
+        print(f"taichi-shear bench: error: {exc}", file=sys.stderr)
+        return 2
     if args.jit_probe:
         return jit_probe(args)
     if args.accuracy:

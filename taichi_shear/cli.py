@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from .io import OutputFolderError, StateFileError
+from .io import FolderLost, OutputFolderError, StateFileError
 from .params import (
     RESUME_SAFE,
     ParameterError,
@@ -101,6 +101,9 @@ def cmd_run(argv: list[str]) -> int:
     except (ParameterError, StateFileError, OutputFolderError) as exc:
         print(f"taichi-shear: error: {exc}", file=sys.stderr)
         return 2
+    except FolderLost as exc:
+        print(f"taichi-shear: I/O error: {exc}; the run stopped", file=sys.stderr)
+        return 4
     except OSError as exc:  # a write failed during the run (disk full, folder removed, ...)
         print(f"taichi-shear: I/O error: {exc}; the run stopped; its last checkpoint (if any) "
               f"is {os.path.join(p.run.out, CHECKPOINT)}", file=sys.stderr)
@@ -126,7 +129,9 @@ def cmd_run(argv: list[str]) -> int:
               f"anyway (steady_step is null in summary.json; raise run.steps and --resume)",
               file=sys.stderr)
     t = summary["timings"]
-    print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({t['steps_per_s']:,.0f} steps/s); "
+    rate = (f"{t['steps_per_s']:,.0f} steps/s" if t["steps_per_s"] is not None else
+            "the checkpoint was at run.steps already")
+    print(f"done: {t['steps']} steps in {t['run_s']:.2f} s ({rate}); "
           f"compile {t['jit_s']:.2f} s ({t['kernels_compiled']} kernels compiled, "
           f"{t['kernels_from_cache']} from the cache); outputs in {p.run.out}")
     return 0
@@ -141,6 +146,10 @@ def cmd_bench(argv: list[str]) -> int:
     from .bench import main as bench_main
 
     return bench_main(argv)
+
+
+MAX_FPS = 240
+"""The most frames per second ``taichi-shear movie`` writes."""
 
 
 def cmd_movie(argv: list[str]) -> int:
@@ -162,28 +171,46 @@ def cmd_movie(argv: list[str]) -> int:
     parameter_option(ap, "--threads", "run.threads", default=2,
                      help_text="CPU threads of the renderer")
     args = ap.parse_args(argv)
+    from .params import check_frame_size
+
     try:
         width, height = (int(t) for t in args.size.lower().split("x"))
-    except ValueError:
-        print(f"taichi-shear movie: error: --size {args.size!r} must be WIDTHxHEIGHT",
-              file=sys.stderr)
+        check_frame_size(width, height, f"--size {args.size}")
+        if not 1 <= args.fps <= MAX_FPS:
+            raise ParameterError(f"--fps {args.fps} is outside the allowed range [1, {MAX_FPS}]")
+    except ValueError as exc:
+        why = exc if isinstance(exc, ParameterError) else f"--size {args.size!r} must be " \
+            f"WIDTHxHEIGHT"
+        print(f"taichi-shear movie: error: {why}", file=sys.stderr)
         return 2
     from render.movie import movie_from_snapshots
 
     from . import backend
+    from .folder import RunFolder
 
-    backend.init(args.arch, args.precision, args.threads)
     out = args.out or os.path.join(args.run_dir, f"snapshots_{args.view}.mp4")
     if os.path.exists(out) and not args.overwrite:
         print(f"taichi-shear movie: error: {out} exists: --overwrite to replace it, or --out "
               f"elsewhere", file=sys.stderr)
         return 2
     try:
-        n = movie_from_snapshots(args.run_dir, out, args.view, args.color, width, height,
-                                 args.fps)
-    except (FileNotFoundError, StateFileError) as exc:
+        if not RunFolder(args.run_dir).snapshots():
+            raise FileNotFoundError(f"no snapshots in {args.run_dir}/snapshots (run with "
+                                    f"--snapshot_every N to save them)")
+    except FileNotFoundError as exc:
         print(f"taichi-shear movie: error: {exc}", file=sys.stderr)
         return 2
+    backend.init(args.arch, args.precision, args.threads)
+    try:
+        n = movie_from_snapshots(args.run_dir, out, args.view, args.color, width, height,
+                                 args.fps)
+    except (FileNotFoundError, StateFileError, OutputFolderError) as exc:
+        print(f"taichi-shear movie: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the disk filled, the folder went away, ...
+        print(f"taichi-shear movie: I/O error: {exc}; no movie was written to {out}",
+              file=sys.stderr)
+        return 4
     print(f"{n} frames written to {out}")
     return 0
 
@@ -203,23 +230,48 @@ def cmd_plot(argv: list[str]) -> int:
 
     from .folder import RunFolder
 
-    table = RunFolder(args.run_dir).table("profile") if os.path.isdir(args.run_dir) else None
-    if table is None:
-        print(f"taichi-shear plot: error: no profile.npz in {args.run_dir}", file=sys.stderr)
+    try:
+        table = RunFolder(args.run_dir).table("profile") if os.path.isdir(args.run_dir) else None
+        if table is None:
+            raise StateFileError(f"no profile.npz in {args.run_dir}")
+        prof, meta = table
+        h, e, psi = meta["scene"]["H"], meta["params"]["contact"]["e"], meta["scene"]["psi"]
+        if not {"y", "nu", "u", "T"} <= set(prof):
+            raise StateFileError(f"{args.run_dir}/profile.npz lacks the columns y, nu, u, T")
+        for k, col in prof.items():  # an error bar may be NaN (too few blocks), and the T
+            # of an empty slice; no other value
+            ok = np.isfinite(col) | (k.endswith("_err") & np.isnan(col))
+            if k == "T":
+                ok |= np.isnan(col) & (prof["nu"] == 0)
+            if not np.all(ok):
+                raise StateFileError(f"{args.run_dir}/profile.npz: its column {k} holds NaN "
+                                     f"or infinite values")
+    except StateFileError as exc:
+        print(f"taichi-shear plot: error: {exc}", file=sys.stderr)
         return 2
-    prof, meta = table
-    h = meta["scene"]["H"]
+    except (KeyError, TypeError) as exc:
+        print(f"taichi-shear plot: error: {args.run_dir}/profile.npz: its header lacks the "
+              f"run's scene or parameters ({exc})", file=sys.stderr)
+        return 2
     ekt_result = None
     if args.ekt:
         from ekt import solve
 
-        ekt_result = solve(meta["params"]["contact"]["e"], meta["scene"]["psi"],
-                           float(np.mean(prof["nu"])), h, bc=args.ekt)
+        try:
+            ekt_result = solve(e, psi, float(np.mean(prof["nu"])), h, bc=args.ekt)
+        except ValueError as exc:  # e = 1, a volume fraction outside EKT's range, ...
+            print(f"taichi-shear plot: error: --ekt: no EKT solution for this run: {exc}",
+                  file=sys.stderr)
+            return 2
         if not ekt_result.success:
             print(f"taichi-shear plot: EKT did not converge: {ekt_result.message}",
                   file=sys.stderr)
     out = args.out or os.path.join(args.run_dir, "profiles_ekt.png")
-    plot_profiles(out, prof, h, ekt=ekt_result)
+    try:
+        plot_profiles(out, prof, h, ekt=ekt_result)
+    except OSError as exc:
+        print(f"taichi-shear plot: I/O error: {exc}; {out} was not written", file=sys.stderr)
+        return 4
     print(f"written {out}")
     return 0
 
@@ -248,6 +300,13 @@ def cmd_view(argv: list[str]) -> int:
     return view_main(argv)
 
 
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's own flush at exit does not raise
+    again on the closed pipe (the recipe of Python's signal module documentation)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+
+
 COMMANDS = {"run": cmd_run, "bench": cmd_bench, "params": cmd_params, "ekt": cmd_ekt,
             "movie": cmd_movie, "plot": cmd_plot, "sweep": cmd_sweep, "view": cmd_view,
             "export": cmd_export}
@@ -257,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
         if argv and argv[0] not in ("-h", "--help"):
-            print(f"taichi-shear: unknown command {argv[0]!r}; the commands are "
+            print(f"taichi-shear: error: unknown command {argv[0]!r}; the commands are "
                   f"{', '.join(COMMANDS)}", file=sys.stderr)
         print("usage: taichi-shear {run,bench,params,ekt,movie,plot,sweep,view,export} ...\n"
               "  run     run a simulation (taichi-shear run --help)\n"
@@ -277,6 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C while importing or setting up, before any run began
         print(f"taichi-shear {argv[0]}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout left (taichi-shear params | head)
+        _quiet_stdout()
+        return 0
     if os.environ.get("TAICHI_SHEAR_TIMING"):
         print(f"[{argv[0]} took {time.perf_counter() - t0:.1f} s]", file=sys.stderr)
     return rc

@@ -29,6 +29,56 @@ def atom_types(n_flow: int, wall_id: np.ndarray) -> np.ndarray:
                            np.where(np.asarray(wall_id) == 0, BOTTOM_TYPE, TOP_TYPE)])
 
 
+STATE_KEYS = ("x", "v", "n_flow", "wall_id", "box", "y_lo", "step")
+"""What a state file must hold to be exported."""
+
+
+def check_exportable(path: str, state: dict, meta: dict | None = None) -> None:
+    """Refuse a state LAMMPS would reject or misread: entries missing or not numbers, x and v
+    not (N, 3) of one N, NaN or infinite values, a box side <= 0, n_flow outside [0, N], a
+    wall_id not one 0 (bottom) or 1 (top) per wall sphere, a sphere outside the box in y (its
+    fixed boundary, unless ``meta``'s scene is periodic in y), a step that is not a whole
+    number >= 0."""
+    def bad(text):
+        return io.StateFileError(f"{path}: {text}: not a state LAMMPS can read")
+
+    for key in STATE_KEYS:
+        if key not in state:
+            raise bad(f"no {key!r} in it")
+        if np.asarray(state[key]).dtype.kind not in "biuf":
+            raise bad(f"{key} holds {np.asarray(state[key]).dtype} values, not numbers")
+        if not np.all(np.isfinite(state[key])):
+            raise bad(f"{key} holds NaN or infinite values")
+    x, v = np.asarray(state["x"]), np.asarray(state["v"])
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise bad(f"x has shape {x.shape}, not (N, 3)")
+    if v.shape != x.shape:
+        raise bad(f"v has shape {v.shape}, x {x.shape}: one velocity per sphere is needed")
+    for key in ("n_flow", "step", "y_lo"):
+        if np.ndim(state[key]) != 0:
+            raise bad(f"{key} is not one number")
+    n, n_flow, step = len(x), float(state["n_flow"]), float(state["step"])
+    if n_flow != int(n_flow) or not 0 <= n_flow <= n:
+        raise bad(f"n_flow = {state['n_flow']} is outside [0, {n}] (the spheres it holds)")
+    if step != int(step) or step < 0:
+        raise bad(f"step = {state['step']} is not a whole number >= 0")
+    wall_id = np.asarray(state["wall_id"])
+    if wall_id.shape != (n - int(n_flow),) or not np.all(np.isin(wall_id, (0, 1))):
+        raise bad(f"wall_id must hold one 0 or 1 for each of the {n - int(n_flow)} wall "
+                  f"spheres (it has shape {wall_id.shape})")
+    box = np.asarray(state["box"], float)
+    if box.shape != (3,) or np.any(box <= 0):
+        raise bad(f"box = {box.tolist()} must be three sides > 0")
+    y_lo = float(state["y_lo"])
+    scene = (meta or {}).get("scene")
+    if isinstance(scene, dict) and scene.get("periodic_y"):
+        return
+    outside = np.flatnonzero((x[:, 1] < y_lo) | (x[:, 1] > y_lo + box[1]))
+    if len(outside):
+        raise bad(f"sphere {outside[0]} lies at y = {x[outside[0], 1]:.6g}, outside the box's "
+                  f"[{y_lo:g}, {y_lo + box[1]:g}] (LAMMPS's y boundary is fixed)")
+
+
 def write_lammps_data(path: str, state: dict, meta: dict) -> None:
     """Write the LAMMPS data file of a state (io.read_state's arrays and meta), atomically."""
     x, v = np.asarray(state["x"], float), np.asarray(state["v"], float)
@@ -73,13 +123,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         state, meta = io.read_state(args.state)
-        for key in ("x", "v", "n_flow", "wall_id", "box", "y_lo", "step"):
-            if key not in state:
-                raise io.StateFileError(f"{args.state}: no {key!r} in it")
+        check_exportable(args.state, state, meta)
+        if os.path.isdir(args.lammps):
+            raise io.OutputFolderError(f"--lammps {args.lammps!r} is a folder: name the data "
+                                       f"file to write")
         io.check_writable_folder(os.path.dirname(os.path.abspath(args.lammps)), "--lammps")
-        write_lammps_data(args.lammps, state, meta)
     except (io.StateFileError, io.OutputFolderError) as exc:
         print(f"taichi-shear export: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        write_lammps_data(args.lammps, state, meta)
+    except OSError as exc:  # the disk filled, the folder went away, ...
+        print(f"taichi-shear export: I/O error: {exc}; {args.lammps} was not written",
+              file=sys.stderr)
+        return 4
     print(f"{len(state['x'])} spheres at step {int(state['step'])} written to {args.lammps}")
     return 0

@@ -59,13 +59,29 @@ class RunFolder:
         return io.read_state(self.file("checkpoint.npz"), meta_only=True)[1]["params"]
 
     def table(self, name: str) -> tuple[dict, dict] | None:
-        """(columns, header) of ``name``.npz (``profile``, ``timeseries``), or None if absent."""
+        """(columns, header) of ``name``.npz (``profile``, ``timeseries``), or None if absent;
+        io.StateFileError if it is unreadable (truncated, foreign, not a table of numbers)."""
+        import zipfile
+
         path = self.file(name + ".npz")
         if not os.path.exists(path):
             return None
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"])) if "header" in z.files else {}
-            return {k: z[k] for k in z.files if k != "header"}, header
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if not hasattr(z, "files"):
+                    raise ValueError("not an .npz archive")
+                header = json.loads(str(z["header"])) if "header" in z.files else {}
+                columns = {k: z[k] for k in z.files if k != "header"}
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+            raise io.StateFileError(f"{path}: not a readable table (truncated or foreign: "
+                                    f"{type(exc).__name__}: {exc})") from exc
+        lengths = {len(v) for k, v in columns.items()  # (the history's y: its slices)
+                   if v.ndim and not (name == "history" and k == "y")}
+        if not isinstance(header, dict) or len(lengths) > 1 or any(
+                v.dtype.kind not in "biuf" for v in columns.values()):
+            raise io.StateFileError(f"{path}: not a table of numbers with columns of one "
+                                    f"length")
+        return columns, header
 
     def profile(self) -> dict | None:
         t = self.table("profile")

@@ -23,8 +23,10 @@ import numpy as np
 
 from ekt.files import (  # noqa: F401  (the one atomic writer; re-exported for our callers)
     TMP_PREFIX,
-    _jsonable,
     atomic_open,
+    guard_folder,
+    json_text,
+    unguard_folder,
     write_json,
     write_table,
 )
@@ -70,7 +72,7 @@ def check_writable_folder(path: str, what: str) -> None:
 def write_state(path: str, state: dict, meta: dict) -> None:
     """Save a state dict (see module doc) with a JSON ``meta`` string."""
     with atomic_open(path, "wb") as fh:
-        np.savez(fh, meta=json.dumps(meta, default=_jsonable), **state)
+        np.savez(fh, meta=json_text(meta), **state)
 
 
 def write_profile(path_base: str, columns: dict[str, np.ndarray], header: dict) -> None:
@@ -96,7 +98,7 @@ def write_history(path_base: str, hist: dict, header: dict) -> None:
     header = dict(header, slice_centres=np.asarray(hist["y"]).tolist(), rows=rows)
     write_table(path_base, columns, header)
     with atomic_open(path_base + ".npz", "wb") as fh:
-        np.savez(fh, header=json.dumps(header, default=_jsonable), **hist)
+        np.savez(fh, header=json_text(header), **hist)
 
 
 def read_state(path: str, meta_only: bool = False) -> tuple[dict, dict]:
@@ -158,13 +160,23 @@ def write_vtk(path: str, x: np.ndarray, v: np.ndarray, n_flow: int, wall_id: np.
 
 
 def read_xyz(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """(species, positions, velocities, comment line) of the first frame of an extended-XYZ file."""
-    with open(path) as fh:
-        n = int(fh.readline())
-        comment = fh.readline().strip()
-        rows = [fh.readline().split() for _ in range(n)]
-    species = np.array([r[0] for r in rows])
-    vals = np.array([[float(t) for t in r[1:7]] for r in rows]).reshape(n, 6)
+    """(species, positions, velocities, comment line) of the first frame of an extended-XYZ
+    file; :class:`StateFileError` for a file that is absent, truncated, not numbers or holds
+    NaN."""
+    try:
+        with open(path) as fh:
+            n = int(fh.readline())
+            comment = fh.readline().strip()
+            rows = [fh.readline().split() for _ in range(n)]
+        species = np.array([r[0] for r in rows])
+        vals = np.array([[float(t) for t in r[1:7]] for r in rows]).reshape(n, 6)
+    except FileNotFoundError as exc:
+        raise StateFileError(f"{path}: no such file") from exc
+    except (OSError, ValueError, IndexError, UnicodeDecodeError) as exc:
+        raise StateFileError(f"{path}: not a readable extended-XYZ frame (truncated or "
+                             f"foreign: {type(exc).__name__}: {exc})") from exc
+    if n < 0 or not np.all(np.isfinite(vals)):
+        raise StateFileError(f"{path}: holds NaN or infinite positions or velocities")
     return species, vals[:, :3], vals[:, 3:], comment
 
 
@@ -225,6 +237,11 @@ class FolderLocked(OutputFolderError):
     """Another process holds the lock of a run or sweep folder."""
 
 
+class FolderLost(OSError):
+    """A locked folder was removed, or its lock file replaced, while its run went on: the run
+    stops without writing there (a write failure: exit 4)."""
+
+
 class FolderLock:
     """An exclusive lock on ``path`` (fcntl.flock, held while this object lives or until
     :meth:`release`).  The kernel drops it when its process dies, even by SIGKILL, so a lock
@@ -234,7 +251,8 @@ class FolderLock:
     def __init__(self, path: str, what: str):
         import fcntl
 
-        self.path, self.fd = path, None
+        self.path, self.fd, self.what = os.path.abspath(path), None, what
+        self.folder = os.path.dirname(self.path)
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)  # the kernel applies the umask
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -249,17 +267,46 @@ class FolderLock:
         os.write(fd, json.dumps({"pid": os.getpid(), "host": platform.node(),
                                  "started": time.strftime("%Y-%m-%d %H:%M:%S")}).encode())
         self.fd = fd
+        self._guard = guard_folder(self.folder, self.check)
+
+    def check(self) -> None:
+        """Raise :class:`FolderLost` unless the lock file is still the one this lock holds
+        (same device and inode): a folder removed (``rm -rf``) or taken by another run fails."""
+        try:
+            now = os.stat(self.path)
+        except FileNotFoundError:
+            raise FolderLost(f"{self.what} {self.folder!r} was removed while the run went on "
+                             f"(its lock {os.path.basename(self.path)} is gone); nothing more "
+                             f"is written there") from None
+        held = os.fstat(self.fd)
+        if (now.st_dev, now.st_ino) != (held.st_dev, held.st_ino):
+            raise FolderLost(f"{self.what} {self.folder!r} was removed and made again while the "
+                             f"run went on (its lock {os.path.basename(self.path)} is another "
+                             f"file: {_read_holder_path(self.path)}); nothing more is written "
+                             f"there")
 
     def release(self) -> None:
         """Drop the lock; the record is emptied first, so a record found by the next holder
         (:attr:`previous`) means its last holder died without releasing (killed)."""
         if self.fd is not None:
+            unguard_folder(self._guard)
             os.ftruncate(self.fd, 0)
             os.close(self.fd)  # closing the descriptor drops the lock
             self.fd = None
 
     def __del__(self):
         self.release()
+
+
+def _read_holder_path(path: str) -> str:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return "holder unknown"
+    try:
+        return _read_holder(fd) or "no holder"
+    finally:
+        os.close(fd)
 
 
 def _read_holder(fd: int) -> str | None:

@@ -55,8 +55,13 @@ def spec(default, kind, lo=None, hi=None, lo_open=False, hi_open=False, choices=
 
 
 def _range_text(m) -> str:
+    """The allowed values as words: a list, "true or false", "text", or an interval."""
     if m["choices"]:
         return "one of " + ", ".join(repr(c) for c in m["choices"])
+    if m["kind"] is bool:
+        return "true or false"
+    if m["kind"] is str:
+        return "a path" if m["doc"].endswith("folder") else "text"
     lo = "-inf" if m["lo"] is None else _fmt(m["lo"])
     hi = "inf" if m["hi"] is None else _fmt(m["hi"])
     left = "(" if (m["lo_open"] or m["lo"] is None) else "["
@@ -190,6 +195,14 @@ def _check_range(value, m: dict, name: str) -> None:
             f"allowed range {_range_text(m)}")
 
 
+FRAME_MIN_WIDTH = 86
+"""Narrowest frame (pixels): the colour bar's strip and 16 pixels of scene
+(render.views.COLORBAR_PX + MIN_SCENE_PX; the tests check the sum)."""
+
+MAX_SPHERES = 10_000_000
+"""The most flowing spheres (scene.n), and the most wall spheres, a scene may hold."""
+
+
 @dataclass
 class SceneParams:
     """What is simulated."""
@@ -197,7 +210,7 @@ class SceneParams:
     kind: str = spec("shear", str, choices=U.SCENE_KINDS,
                      doc="shear: the paper's cell; binary: one collision; box: periodic box; "
                          "simple_shear: a Lees-Edwards box")
-    n: int = spec(3132, int, lo=0, hi=10_000_000, doc="number of flowing spheres (shear, box)")
+    n: int = spec(3132, int, lo=0, hi=MAX_SPHERES, doc="number of flowing spheres (shear, box)")
     psi: float = spec(math.pi / 5, "angle", lo=0.0, hi=math.pi / 2, lo_open=True, hi_open=True,
                       unit="rad", doc="wall bumpiness, sin(psi) = (1 + l)/2")
     lx: float = spec(20.0, float, lo=0.0, lo_open=True, unit="d", doc="cell length along x")
@@ -368,8 +381,9 @@ class RunParams:
                            doc="view of the live frames")
     movie_color: str = spec("vx", str, choices=U.COLORINGS,
                             doc="colouring of the live frames")
-    movie_width: int = spec(1280, int, lo=16, hi=8192, doc="live frame width (pixels)")
-    movie_height: int = spec(720, int, lo=16, hi=8192, doc="live frame height (pixels)")
+    movie_width: int = spec(1280, int, lo=FRAME_MIN_WIDTH, hi=8192,
+                            doc="live frame width, colour bar included (pixels, even)")
+    movie_height: int = spec(720, int, lo=16, hi=8192, doc="live frame height (pixels, even)")
 
     def section(self, name: str) -> dict:
         """The values of one section of :data:`RUN_SECTIONS` ("integrator", "backend",
@@ -386,8 +400,9 @@ SCENE_KIND_FIELDS = {
     "box": ("n", "phi", "temperature", "seed"),
     "simple_shear": ("n", "phi", "shear_rate", "init_fluct", "seed"),
 }
-"""The scene parameters each kind reads (besides ``kind``); another kind's parameter set away
-from its default is an error, never silently ignored."""
+"""The scene parameters each kind reads (besides ``kind``); another kind's parameter, named in a
+file or a flag (even at its default value) or set away from its default, is an error, never
+silently ignored."""
 
 RUN_SECTIONS = {
     "integrator": ("steps", "dt", "steps_per_contact", "skin", "max_overlap", "free_flight",
@@ -413,6 +428,9 @@ class Params:
     scene: SceneParams = field(default_factory=SceneParams)
     contact: ContactParams = field(default_factory=ContactParams)
     run: RunParams = field(default_factory=RunParams)
+    given: set = field(default_factory=set, repr=False, compare=False)
+    """The parameters a file or a flag named (``section.name``): another scene kind's parameter
+    named there is an error even at its default value."""
 
     # ------------------------------------------------------------------ derived
     def time_step(self) -> float:
@@ -505,6 +523,8 @@ class Params:
             if val and val % r.series_every:
                 raise ParameterError(f"run.{name} = {val} must be 0 or a multiple of "
                                      f"run.series_every = {r.series_every}")
+        if r.live:
+            check_frame_size(r.movie_width, r.movie_height)
         if self.resolved_mode() == "serial" and self.run.arch != "cpu":
             raise ParameterError("run.mode = 'serial' runs on the CPU only: use 'parallel' or "
                                  "'auto' with run.arch = " + repr(self.run.arch))
@@ -514,7 +534,8 @@ class Params:
         s = self.scene
         used = SCENE_KIND_FIELDS[s.kind]
         for f in dataclasses.fields(s):
-            if f.name == "kind" or f.name in used or getattr(s, f.name) == f.default:
+            if f.name == "kind" or f.name in used or (
+                    getattr(s, f.name) == f.default and f"scene.{f.name}" not in self.given):
                 continue
             owners = [k for k, names in SCENE_KIND_FIELDS.items() if f.name in names]
             raise ParameterError(
@@ -538,6 +559,7 @@ class Params:
 
         s, r_list = self.scene, 1.0 + self.list_skin()
         if s.kind == "shear":
+            self._check_wall_count()
             for name, length in (("scene.lx", s.lx), ("scene.lz", s.lz)):
                 if length < 3 * r_list:
                     raise ParameterError(
@@ -559,6 +581,20 @@ class Params:
             side = self._check_box_side(r_list)
             if s.kind == "simple_shear":
                 self._check_shear_rate(side)
+
+    def _check_wall_count(self) -> None:
+        """The two bumpy walls' spheres, counted before any is built, within MAX_SPHERES."""
+        from .walls import wall_sphere_count  # NumPy only
+
+        s = self.scene
+        count = 2 * wall_sphere_count(s.wall, s.psi, s.lx, s.lz)
+        if count > MAX_SPHERES:
+            what = (f"scene.psi = {s.psi:.4g} rad" if s.wall == "hex" else
+                    f"scene.wall = {s.wall!r}")
+            raise ParameterError(
+                f"{what} with lx = {s.lx:g} and lz = {s.lz:g} makes walls of {count:.3g} spheres, "
+                f"more than the {MAX_SPHERES:,} a scene may hold; raise scene.psi (the hexagonal "
+                f"wall's spacing is 2 sin(psi) d) or shrink lx and lz")
 
     def _check_box_side(self, r_list: float) -> float:
         """The box scenes' side (d) for scene.n and scene.phi, checked against the cell grid
@@ -617,6 +653,7 @@ class Params:
                     raise ParameterError(
                         f"unknown parameter {sec_name}.{key}; allowed: {', '.join(known)}")
                 setattr(sec, key, _coerce(value, known[key].metadata, f"{sec_name}.{key}", False))
+                p.given.add(f"{sec_name}.{key}")
         return p
 
     @classmethod
@@ -624,6 +661,9 @@ class Params:
         """:meth:`from_dict` of a saved run's parameters (a summary's or checkpoint's): a
         parameter the saved dict lacks was added after the run was made, and takes the value
         it had in effect then (:data:`LEGACY_DEFAULTS`), not today's default."""
+        if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+            raise ParameterError("the saved parameters are not sections of values (a JSON "
+                                 "object of objects): the file is not a taichi-shear run's")
         data = {sec: dict(vals) for sec, vals in data.items()}
         kind = data.get("scene", {}).get("kind", "shear")
         if "scene" in data and kind in SCENE_KIND_FIELDS:
@@ -716,6 +756,20 @@ def field_index() -> dict[str, tuple[str, dataclasses.Field]]:
     return out
 
 
+def check_frame_size(width: int, height: int, how: str = "") -> None:
+    """A movie frame's size: run.movie_width and run.movie_height's ranges, both even (H.264's
+    4:2:0 colour halves each side).  ``how``: the words that named them (``--size 1281x720``)."""
+    fields = {f.name: f for f in dataclasses.fields(RunParams)}
+    for name, value in (("movie_width", width), ("movie_height", height)):
+        what = how or f"run.{name} = {value}"
+        m = fields[name].metadata
+        if not (m["lo"] <= value <= m["hi"]):
+            raise ParameterError(f"{what}: the frame's {name[6:]} must be in {_range_text(m)} "
+                                 f"pixels")
+        if value % 2:
+            raise ParameterError(f"{what}: the frame's {name[6:]} must be even (H.264 video)")
+
+
 def apply_overrides(p: Params, overrides: dict[str, str]) -> Params:
     """Apply CLI text values keyed by field name (``e``) or ``section.name`` (``contact.e``)."""
     index = field_index()
@@ -726,6 +780,7 @@ def apply_overrides(p: Params, overrides: dict[str, str]) -> Params:
         sec_name, f = index[name]
         value = _coerce(text, f.metadata, f"{sec_name}.{name}", from_text=True)
         setattr(getattr(p, sec_name), name, value)
+        p.given.add(f"{sec_name}.{name}")
     return p
 
 
@@ -766,23 +821,28 @@ def parameter_option(ap, flag: str, name: str, default=None, help_text: str | No
         return value
 
     shown = f.default if default is None else default
+    whose = (f"the parameter {name}" if shown == f.default else
+             f"this command's own; the parameter {name} defaults to {f.default!r}")
     ap.add_argument(flag, type=parse, default=shown, metavar="VALUE" if not m["choices"] else
                     "{" + ",".join(m["choices"]) + "}",
-                    help=(help_text or m["doc"]) + f"; {_range_text(m)} (default {shown!r}; "
-                    f"the parameter {name})")
+                    help=(help_text or m["doc"]) + f"; {_range_text(m)} (default {shown!r}: "
+                    f"{whose})")
 
 
 def to_toml(p: Params) -> str:
     """The parameters as a scene file (TOML) that :func:`load_toml` reads back to the same
-    values (None values are left out: they mean "the default")."""
+    values (None values are left out: they mean "the default"; the [scene] table holds its
+    kind's parameters only)."""
     import json
 
     lines = []
+    kind_fields = SCENE_KIND_FIELDS.get(p.scene.kind, ())
     for sec_name, values in p.to_dict().items():
         lines.append(f"[{sec_name}]")
         for key, value in values.items():
-            if value is None:
-                continue
+            if value is None or (sec_name == "scene" and key != "kind"
+                                 and key not in kind_fields):
+                continue  # a default, or another scene kind's parameter (refused when read)
             if isinstance(value, bool):
                 text = "true" if value else "false"
             elif isinstance(value, (int, float)):

@@ -24,7 +24,7 @@ from . import io
 from .homogeneous import ShearBoxMeasurements
 from .observers import Measurements
 from .params import ParameterError, Params
-from .simulation import RunInterrupted, Simulation
+from .simulation import RunInterrupted, Simulation, build_scene, check_memory
 from .status import LiveStatus
 from .writers import CheckpointWriter, SnapshotWriter
 
@@ -80,6 +80,14 @@ def prepare_folder(out: str, resume: bool, overwrite: bool) -> io.FolderLock:
     return lock
 
 
+def same_folder(a: str, b: str) -> bool:
+    """Whether paths ``a`` and ``b`` name one folder (links and relative forms resolved)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
 class Job:
     """A run and its observers; ``resume`` = a folder holding a checkpoint to continue from;
     ``overwrite`` = remove an earlier run's files from the output folder (else they are an
@@ -88,7 +96,11 @@ class Job:
     def __init__(self, p: Params, resume: str | None = None, overwrite: bool = False):
         self.p = p
         self.out = p.run.out
-        self.lock = prepare_folder(self.out, resume is not None, overwrite)
+        check_memory(p)  # before the folder is made
+        # a run resumed into another folder starts that folder afresh: an earlier run's
+        # files there are refused without --overwrite, as for a new run
+        self.lock = prepare_folder(self.out, resume is not None and same_folder(resume, self.out),
+                                   overwrite)
         try:
             self._setup(resume)
         except BaseException:
@@ -97,7 +109,14 @@ class Job:
 
     def _setup(self, resume: str | None) -> None:
         p = self.p
-        self.sim = Simulation(p, out=self.out)
+        scene = None
+        if resume:  # the checkpoint is checked against the scene before any kernel is made
+            path = os.path.join(resume, CHECKPOINT)
+            state, meta = io.read_state(path)
+            check_checkpoint_contents(path, state, meta, p)
+            scene = build_scene(p)
+            check_checkpoint_scene(path, state, scene)
+        self.sim = Simulation(p, out=self.out, scene=scene)
         r = p.run
         self.phase = "transient" if r.until_steady else "fixed"
         self.meas = None
@@ -115,7 +134,7 @@ class Job:
             self.meas = observer(self.sim, r.slices, r.series_every, r.profile_every,
                                  start, r.trap_depth, r.blocks, **extra)
         if resume:
-            self._resume(os.path.join(resume, CHECKPOINT))
+            self._resume(path, state, meta)
         if r.checkpoint_every:
             CheckpointWriter(self.sim, self.checkpoint, r.checkpoint_every)
         if r.snapshot_every:
@@ -146,8 +165,7 @@ class Job:
         io.write_state(path, arrays, meta)
         return path
 
-    def _resume(self, path: str) -> None:
-        state, meta = io.read_state(path)
+    def _resume(self, path: str, state: dict, meta: dict) -> None:
         check_checkpoint(path, state, meta, self.sim, self.meas)
         self.sim.restore(state["x"], state["v"], state["acc"], int(state["step"]),
                          state["wall_force"], int(state["wall_steps"]), state.get("order"))
@@ -323,19 +341,107 @@ starting with ``history_`` are optional too: a checkpoint from before the profil
 continues with an empty one.)"""
 
 
-def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) -> None:
-    """Refuse a checkpoint that cannot continue this run, with a message naming what is wrong:
-    missing keys, another package version's format, shapes that do not match the scene,
-    non-finite values, a missing measurement state."""
-    missing = [k for k in CHECKPOINT_KEYS if k not in state]
-    if missing:
-        raise io.StateFileError(f"{path}: not a complete checkpoint: missing {missing}")
+PHASES = {True: ("transient", "averaging"), False: ("fixed",)}
+"""The phases a checkpoint may record, by run.until_steady (runner docstring)."""
+SCALAR_KEYS = ("step", "wall_steps", "n_flow", "m_residence_count", "m_residence_steps",
+               "m_wall_prev_steps", "m_history_window_count")
+"""Checkpoint entries that are one whole number >= 0."""
+ROW_GROUPS = (("m_series_", "m_series_step"), ("m_profile_", "m_profile_steps"),
+              ("m_history_", "m_history_step"))
+"""Measurement series whose arrays grow together: every array of a group holds as many rows
+as its step record (the series: as each other)."""
+
+
+def _nan_allowed(key: str, state: dict) -> np.ndarray | bool:
+    """Where a measurement entry may hold NaN: the temperature of an empty slice (nu = 0), in
+    the profiles and in the profile history, and the history's slips (a one-slice run has
+    none)."""
+    val = state[key]
+    if key in ("m_history_slip_bottom", "m_history_slip_top"):
+        return np.isnan(val)
+    for prefix in ("m_profile_", "m_history_"):
+        nu = state.get(prefix + "nu")
+        if key == prefix + "T" and nu is not None and np.shape(nu) == val.shape:
+            return np.isnan(val) & (nu == 0)
+    return False
+
+
+def check_checkpoint_contents(path: str, state: dict, meta: dict, p: Params) -> None:
+    """Refuse, before any work, a checkpoint whose entries cannot be what a run wrote: values
+    that are not numbers, NaN or infinite values anywhere (state or measurements), a step that
+    is not a whole number >= 0 or lies beyond ``run.steps``, measurement series of unequal
+    lengths, an unknown phase, an averaging start that is not a step."""
     from . import __version__
 
     if meta.get("version") != __version__:
         raise io.StateFileError(f"{path}: written by taichi-shear {meta.get('version')!r}, "
                                 f"this is {__version__}: its format may differ")
-    sc = sim.scene
+    for key, val in state.items():
+        if val.dtype.kind not in "biuf":
+            raise io.StateFileError(f"{path}: {key} holds {val.dtype} values, not numbers")
+        if val.dtype.kind == "f" and not np.all(np.isfinite(val) | _nan_allowed(key, state)):
+            raise io.StateFileError(f"{path}: {key} holds NaN or infinite values")
+    for key in SCALAR_KEYS:
+        if key in state:
+            val = state[key]
+            if val.ndim != 0 or val != np.floor(val) or val < 0:
+                raise io.StateFileError(f"{path}: {key} = {val!r} is not a whole number >= 0")
+    step = int(state.get("step", 0))
+    if isinstance(meta.get("step"), int) and meta["step"] != step:
+        raise io.StateFileError(f"{path}: its step {step} differs from its meta entry's "
+                                f"{meta['step']}: the file was altered")
+    if step > p.run.steps:
+        raise ParameterError(f"run.steps = {p.run.steps} is below the checkpoint's step {step} "
+                             f"({path}): a resumed run goes on to run.steps; pass --steps "
+                             f"{step} or more")
+    for prefix, steps_key in ROW_GROUPS:
+        rows = {k: len(v) if v.ndim else -1 for k, v in state.items() if k.startswith(prefix)
+                and k not in ("m_history_window_sum", "m_history_window_count")}
+        if not rows:
+            continue
+        want = rows.get(steps_key, max(rows.values()))
+        bad = sorted(k for k, n in rows.items() if n != want)
+        if bad:
+            raise io.StateFileError(f"{path}: the measurement series {bad[0]} holds "
+                                    f"{rows[bad[0]]} rows where its group holds {want}")
+        if steps_key in state and np.any(state[steps_key] > step):
+            raise io.StateFileError(f"{path}: {steps_key} records steps after the "
+                                    f"checkpoint's step {step}")
+    for key, val in state.items():  # the slice profiles: one column per slice
+        if key.startswith(("m_profile_", "m_history_")) and val.ndim == 2 \
+                and val.shape[1] != p.run.slices:
+            raise io.StateFileError(f"{path}: {key} has {val.shape[1]} columns, this run's "
+                                    f"run.slices = {p.run.slices}")
+    if "m_wall_prev" in state and state["m_wall_prev"].shape != (2, 3):
+        raise io.StateFileError(f"{path}: m_wall_prev has shape {state['m_wall_prev'].shape}, "
+                                f"not (2, 3) (a force on each wall)")
+    phase = meta.get("phase")
+    if phase is not None and phase not in PHASES[bool(p.run.until_steady)]:
+        raise io.StateFileError(f"{path}: phase {phase!r} is not one of "
+                                f"{PHASES[bool(p.run.until_steady)]} (run.until_steady = "
+                                f"{p.run.until_steady})")
+    start = meta.get("average_from")
+    if start is not None and (isinstance(start, bool) or not isinstance(start, int)
+                              or start < 0):
+        raise io.StateFileError(f"{path}: average_from = {start!r} is not a step >= 0")
+    if not isinstance(meta.get("scene", {}), dict):
+        raise io.StateFileError(f"{path}: its scene entry is not a JSON object")
+
+
+def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) -> None:
+    """Refuse a checkpoint that cannot continue this run, with a message naming what is wrong:
+    missing keys, another package version's format, shapes that do not match the scene,
+    non-finite values, a missing measurement state."""
+    check_checkpoint_scene(path, state, sim.scene)
+    if meas is not None:
+        check_measurement_state(path, state, meas)
+
+
+def check_checkpoint_scene(path: str, state: dict, sc) -> None:
+    """The checkpoint's keys, and its spheres against the scene ``sc`` (:func:`build_scene`)."""
+    missing = [k for k in CHECKPOINT_KEYS if k not in state]
+    if missing:
+        raise io.StateFileError(f"{path}: not a complete checkpoint: missing {missing}")
     n_all = len(sc.x)
     want = {"x": (n_all, 3), "v": (n_all, 3), "acc": (sc.n_flow, 3), "wall_force": (2, 3)}
     for key, shape in want.items():
@@ -353,19 +459,33 @@ def check_checkpoint(path: str, state: dict, meta: dict, sim: Simulation, meas) 
     if "order" in state and not np.array_equal(np.sort(state["order"]), np.arange(sc.n_flow)):
         raise io.StateFileError(f"{path}: its order (the spheres' order in memory) is not a "
                                 f"permutation of the {sc.n_flow} flowing spheres")
-    if meas is not None:
-        fresh = meas.state()
-        wanted = {k for k in fresh if k not in OPTIONAL_MEASUREMENT_KEYS
-                  and not k.startswith("history_")}
-        have = {k[2:] for k in state if k.startswith("m_")}
-        if wanted - have:
-            raise io.StateFileError(f"{path}: the measurements' state is incomplete (missing "
-                                    f"{sorted(wanted - have)[:3]})")
-        for k in wanted & have:
-            # series grow with the run: only their trailing axes (slices) and the per-sphere
-            # arrays' lengths must match this scene
-            have_shape, want_shape = np.shape(state["m_" + k]), np.shape(fresh[k])
-            fixed = k.startswith("trap_")
-            if (have_shape != want_shape) if fixed else (have_shape[1:] != want_shape[1:]):
-                raise io.StateFileError(f"{path}: measurement state m_{k} has shape "
-                                        f"{have_shape}, this run needs {want_shape}")
+    for key, want in (("box", np.asarray(sc.box, float)), ("y_lo", np.asarray(sc.y_lo))):
+        if key in state and (np.shape(state[key]) != want.shape
+                             or not np.array_equal(state[key], want)):
+            raise io.StateFileError(f"{path}: its {key} {np.asarray(state[key]).tolist()} is "
+                                    f"not this run's scene's {want.tolist()}")
+    n_trap = {k: np.shape(state[k]) for k in ("m_trap_since", "m_trap_wall") if k in state}
+    for key, shape in n_trap.items():
+        if shape != (sc.n_flow,):
+            raise io.StateFileError(f"{path}: {key} has shape {shape}, this run's scene needs "
+                                    f"({sc.n_flow},)")
+
+
+def check_measurement_state(path: str, state: dict, meas) -> None:
+    """The measurements' state in the checkpoint against a fresh one of this run's layout."""
+    fresh = meas.state()
+    wanted = {k for k in fresh if k not in OPTIONAL_MEASUREMENT_KEYS
+              and not k.startswith("history_")}
+    have = {k[2:] for k in state if k.startswith("m_")}
+    if wanted - have:
+        raise io.StateFileError(f"{path}: the measurements' state is incomplete (missing "
+                                f"{sorted(wanted - have)[:3]})")
+    for k in wanted & have:
+        # series grow with the run: only their trailing axes (slices) and the per-sphere
+        # arrays' lengths must match this scene
+        have_shape, want_shape = np.shape(state["m_" + k]), np.shape(fresh[k])
+        fixed = k.startswith("trap_")
+        if (have_shape != want_shape) if fixed else (have_shape[1:] != want_shape[1:]):
+            raise io.StateFileError(f"{path}: measurement state m_{k} has shape "
+                                    f"{have_shape}, this run needs {want_shape}")
+

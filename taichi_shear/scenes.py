@@ -128,38 +128,45 @@ class Scene:
         return self.n_flow * SPHERE_VOLUME / self.accessible_volume
 
 
+def _lattice_shape(lx: float, ly: float, lz: float, periodic_y: bool, n: int):
+    """The staggered lattice with at least n sites in [0,lx) x [0, ly] x [0,lz) whose
+    nearest-neighbour distance is largest: (nn, nx, nz, nl, dy).  Every (nx, nz) up to
+    (lx + 1, lz + 1) is tried at once; the first best in nx-major order wins, as a loop over nx
+    then nz taking only a strictly larger distance would choose."""
+    nx = np.arange(1, int(lx) + 2, dtype=np.float64)[:, None]
+    nz = np.arange(1, int(lz) + 2, dtype=np.float64)[None, :]
+    per_layer = nx * nz
+    nl = np.maximum(1.0, np.ceil(n / per_layer))
+    if periodic_y:
+        nl = nl + nl % 2  # alternate layers must tile the periodic y direction
+        dy = ly / nl
+    else:
+        with np.errstate(divide="ignore"):
+            dy = np.where(nl > 1, ly / (nl - 1), np.inf)
+    sx, sz = lx / nx, lz / nz
+    nn = np.minimum(np.minimum(np.minimum(sx, sz), 2.0 * dy),
+                    np.sqrt((sx / 2) ** 2 + (sz / 2) ** 2 + dy**2))
+    nn = np.where(nl == 1, np.minimum(sx, sz), nn)
+    i, j = np.unravel_index(int(np.argmax(nn)), nn.shape)
+    return float(nn[i, j]), i + 1, j + 1, int(nl[i, j]), float(dy[i, j] if np.ndim(dy) else dy)
+
+
 def _lattice(lx: float, ly: float, lz: float, y0: float, periodic_y: bool, n: int):
     """Best staggered lattice with at least n sites in [0,lx) x [y0, y0+ly] x [0,lz).
 
-    Returns (sites (m, 3), nearest-neighbour distance); the distance is maximised.
+    Returns (sites (m, 3), nearest-neighbour distance); the distance is maximised.  Sites go
+    layer by layer (y), then row by row (z), then along x.
     """
-    best = None
-    for nx in range(1, int(lx) + 2):
-        for nz in range(1, int(lz) + 2):
-            per_layer = nx * nz
-            nl = max(1, math.ceil(n / per_layer))
-            if periodic_y:
-                if nl % 2:
-                    nl += 1  # alternate layers must tile the periodic y direction
-                dy = ly / nl
-            else:
-                dy = ly / (nl - 1) if nl > 1 else math.inf
-            sx, sz = lx / nx, lz / nz
-            nn = min(sx, sz, 2.0 * dy, math.sqrt((sx / 2) ** 2 + (sz / 2) ** 2 + dy**2))
-            if nl == 1:
-                nn = min(sx, sz)
-            if best is None or nn > best[0]:
-                best = (nn, nx, nz, nl, dy)
-    nn, nx, nz, nl, dy = best
+    nn, nx, nz, nl, dy = _lattice_shape(lx, ly, lz, periodic_y, n)
     sx, sz = lx / nx, lz / nz
-    sites = []
-    for k in range(nl):
-        off = 0.5 if k % 2 else 0.0
-        y = y0 + (k + (0.5 if periodic_y else 0.0)) * dy if nl > 1 else y0 + 0.5 * ly
-        for j in range(nz):
-            for i in range(nx):
-                sites.append(((i + off + 0.25) * sx, y, (j + off + 0.25) * sz))
-    return np.array(sites), nn
+    k, j, i = (a.ravel().astype(np.float64) for a in
+               np.meshgrid(np.arange(nl), np.arange(nz), np.arange(nx), indexing="ij"))
+    off = np.where(k % 2 == 1, 0.5, 0.0)
+    if nl > 1:
+        y = y0 + (k + (0.5 if periodic_y else 0.0)) * dy
+    else:
+        y = np.full_like(k, y0 + 0.5 * ly)
+    return np.stack([(i + off + 0.25) * sx, y, (j + off + 0.25) * sz], axis=1), nn
 
 
 def lattice_capacity(lx: float, ly: float, lz: float, periodic_y: bool) -> int:
@@ -167,7 +174,7 @@ def lattice_capacity(lx: float, ly: float, lz: float, periodic_y: bool) -> int:
     lo, hi = 1, int(lx * (ly + 1) * lz * 2) + 2
     while lo < hi:  # largest n whose best lattice still has nn >= 1
         mid = (lo + hi + 1) // 2
-        _, nn = _lattice(lx, ly, lz, 0.0, periodic_y, mid)
+        nn = _lattice_shape(lx, ly, lz, periodic_y, mid)[0]
         if nn >= 1.0:
             lo = mid
         else:
@@ -237,6 +244,10 @@ PUSH_SWEEPS = 20_000
 at the paper's volume fraction)."""
 
 
+PUSH_REPORT_S = 5.0
+"""Seconds between two reports of :func:`place_random`'s push-off."""
+
+
 def random_capacity(lx: float, h: float, lz: float) -> int:
     """Most spheres :func:`place_random` takes on in a cell lx x h x lz (h: the gap)."""
     return int(RANDOM_MAX_FRACTION * lx * h * lz / SPHERE_VOLUME)
@@ -244,14 +255,17 @@ def random_capacity(lx: float, h: float, lz: float) -> int:
 
 def place_random(
     rng: np.random.Generator, n: int, lx: float, lz: float, y_draw: tuple[float, float],
-    y_keep: tuple[float, float], obstacles: np.ndarray, box,
+    y_keep: tuple[float, float], obstacles: np.ndarray, box, report=None,
 ) -> np.ndarray:
     """(n, 3) centres, periodic in x and z, at least 1 + CLEARANCE apart and from every
     obstacle: drawn uniformly in [0, lx) x y_draw x [0, lz), then pushed apart.  Each sweep
     finds the pairs closer than 1 + 2 CLEARANCE (scipy's k-d tree) and moves both spheres of a
     pair half the way to that separation along their line of centres (a sphere against an
     obstacle the whole way), keeping centres within y_keep.  Raises ValueError if PUSH_SWEEPS sweeps leave an
-    overlap (n too large for the region)."""
+    overlap (n too large for the region).  ``report(text)``, if given, hears how the push-off
+    goes about every PUSH_REPORT_S seconds (a placement of millions takes minutes)."""
+    import time
+
     from scipy.spatial import cKDTree
 
     gap = y_draw[1] - y_draw[0] + 1.0  # the drawing region is the gap less a radius a side
@@ -267,7 +281,8 @@ def place_random(
     span = 2.0 * (max(y_keep[1], float(obstacles[:, 1].max()) if len(obstacles) else 0.0)
                   - lo) + 4.0
     period = np.array([lx, 0.0, lz])
-    for _ in range(PUSH_SWEEPS):
+    last = time.perf_counter()
+    for sweep in range(PUSH_SWEEPS):
         allx = np.vstack([x, obstacles])
         folded = np.column_stack([allx[:, 0] % lx, allx[:, 1] - lo, allx[:, 2] % lz])
         tree = cKDTree(folded, boxsize=[lx, span, lz])
@@ -275,6 +290,10 @@ def place_random(
         pairs = pairs[pairs[:, 0] < n]  # i < j: i is always a flowing sphere
         if len(pairs) == 0:
             break
+        if report is not None and time.perf_counter() - last > PUSH_REPORT_S:
+            last = time.perf_counter()
+            report(f"pushing the spheres apart: sweep {sweep + 1}, {len(pairs):,} pairs "
+                   f"still closer than {1.0 + 2.0 * CLEARANCE:g} d")
         d = allx[pairs[:, 0]] - allx[pairs[:, 1]]
         d -= np.round(d / np.where(period > 0, period, 1.0)) * period  # x, z minimum image
         dist = np.linalg.norm(d, axis=1)
@@ -361,17 +380,19 @@ def shear_cell(
     seed: int = 0,
     flat_walls: bool = True,
     placement: str = "random",
+    report=None,
 ) -> Scene:
     """The paper's plane shear cell (docs/physics.md): bumpy walls with tops at y = 0 and y = H, flat walls
     at y = -1 and y = H + 1, flowing spheres placed between y = 0.5 and H - 0.5 (at random or on
     a jittered lattice, see the module doc; either may let a sphere sink into the gaps between
-    wall spheres, never into one or below a flat wall)."""
+    wall spheres, never into one or below a flat wall).  ``report``: as for
+    :func:`place_random`."""
     rng = np.random.default_rng(seed)
     if wall == "hex":
         wxz = W.hex_wall_xz(psi, lx, lz)
         bottom_xz, top_xz = wxz, wxz
     else:
-        target = int(0.547 * lx * lz / (math.pi / 4.0))
+        target = W.disordered_wall_target(lx, lz)
         bottom_xz = W.disordered_wall_xz(rng, lx, lz, target)
         top_xz = W.disordered_wall_xz(rng, lx, lz, target)
     walls = [np.column_stack([bottom_xz[:, 0], np.full(len(bottom_xz), -0.5), bottom_xz[:, 1]]),
@@ -381,7 +402,7 @@ def shear_cell(
     xw = np.vstack(walls)
     if placement == "random":
         xf = place_random(rng, n, lx, lz, (0.5, h - 0.5), (-0.5, h + 0.5), xw,
-                          (lx, h + 2.0, lz))
+                          (lx, h + 2.0, lz), report)
     else:
         xf = place_flowing(rng, n, lx, h - 1.0, lz, 0.5, False, obstacles=xw,
                            box=(lx, h + 2.0, lz))

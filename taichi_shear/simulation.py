@@ -27,7 +27,7 @@ from . import backend, jit, reuse, scenes
 from . import contact as C
 from . import engine as E
 from .measure import mean_temperature
-from .params import Params
+from .params import ParameterError, Params
 from .snapshot import Snapshot
 from .team import team_is_losing
 
@@ -59,12 +59,57 @@ class SimulationError(RuntimeError):
                          f"(value {value:.6g}){where}")
 
 
-def build_scene(p: Params) -> scenes.Scene:
-    """The NumPy scene for the validated parameters."""
+BYTES_PER_SPHERE = 2500
+"""Host memory (bytes) a CPU run takes per sphere, flowing or wall: measured as the peak
+resident size of a periodic box at N = 10^5 and 4 x 10^5, (1015 - 382) MB / 3 x 10^5 = 2.1 kB,
+rounded up (the neighbour rows, the state, the measurements, the NumPy scene)."""
+BYTES_BASE = 400e6
+"""Host memory (bytes) a CPU run takes whatever its size: the interpreter, Taichi, NumPy."""
+
+
+def memory_estimate(p: Params) -> float:
+    """Bytes of host memory a CPU run of ``p`` will need, from its sphere count alone."""
+    s = p.scene
+    n = {"shear": s.n, "box": s.n, "simple_shear": s.n}.get(s.kind, 2 * s.copies)
+    if s.kind == "shear":
+        from .walls import wall_sphere_count
+
+        n += 2 * wall_sphere_count(s.wall, s.psi, s.lx, s.lz)
+    return BYTES_BASE + n * BYTES_PER_SPHERE
+
+
+def available_memory() -> float | None:
+    """Bytes of memory this machine can give now (MemAvailable of /proc/meminfo), or None."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def check_memory(p: Params) -> None:
+    """Refuse, before anything is placed or allocated, a CPU run that cannot fit in memory."""
+    if p.run.arch != "cpu":
+        return
+    need, have = memory_estimate(p), available_memory()
+    if have is not None and need > have:
+        raise ParameterError(
+            f"scene.n = {p.scene.n:,}: this scene needs about {need / 1e9:.1f} GB of memory "
+            f"({BYTES_PER_SPHERE / 1e3:g} kB a sphere, walls included), and this machine has "
+            f"{have / 1e9:.1f} GB available; allowed here: about "
+            f"{max(0, int((have - BYTES_BASE) / BYTES_PER_SPHERE)):,} spheres in all")
+
+
+def build_scene(p: Params, report=None) -> scenes.Scene:
+    """The NumPy scene for the validated parameters (``report(text)``: how a slow placement
+    goes, scenes.place_random)."""
     s = p.scene
     if s.kind == "shear":
         return scenes.shear_cell(s.n, s.psi, s.lx, s.lz, s.h, s.wall, s.init, s.init_fluct,
-                                 s.wall_speed, s.seed, s.flat_walls, s.placement)
+                                 s.wall_speed, s.seed, s.flat_walls, s.placement, report)
     if s.kind == "binary":
         return scenes.binary_collision(s.partner, s.speed, s.impact, copies=s.copies,
                                        phase_span=s.speed * p.time_step())
@@ -101,8 +146,12 @@ def derived_contact(p: Params) -> dict:
 class Simulation:
     """One run of one scene.  ``params`` are validated here, before any work."""
 
-    def __init__(self, params: Params, out: str | None = None):
+    def __init__(self, params: Params, out: str | None = None,
+                 scene: scenes.Scene | None = None):
+        """``scene``: the scene :func:`build_scene` made of ``params``, where the caller has it
+        already (else it is built here)."""
         self.params = params.validate()
+        check_memory(params)
         self.out = out
         r = params.run
         self.backend = backend.init(r.arch, r.precision, r.threads)
@@ -110,8 +159,10 @@ class Simulation:
         self.optimised = params.optimised_kernels()  # run.kernels: its kernels' build
         backend.optimise_kernels(self.optimised)
         note = _SetupNotes(r.progress and params.scene.n >= LARGE_SCENE)
-        note(f"placing {params.scene.n:,} spheres and the walls")
-        self.scene = build_scene(params)
+        if scene is None:
+            note(f"placing {params.scene.n:,} spheres and the walls")
+            scene = build_scene(params, note if note.on else None)
+        self.scene = scene
         note(f"allocating the engine for {len(self.scene.x):,} spheres and compiling it")
         self.contact = derived_contact(params)
         self.dt = self.contact["dt"]
@@ -421,8 +472,9 @@ class Simulation:
         t["jit_s"] = seconds - self._clock0[0]
         t["kernels_compiled"] = compiled - self._clock0[1]
         t["kernels_from_cache"] = cached - self._clock0[2]
-        t["steps_per_s"] = t["steps"] / t["run_s"] if t["run_s"] > 0 else float("nan")
-        t["particle_steps_per_s"] = t["steps_per_s"] * self.scene.n_flow
+        rate = t["steps"] / t["run_s"] if t["run_s"] > 0 else None  # None: no step was run
+        t["steps_per_s"] = rate
+        t["particle_steps_per_s"] = None if rate is None else rate * self.scene.n_flow
         return t
 
     def meta(self) -> dict:

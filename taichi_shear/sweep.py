@@ -237,7 +237,7 @@ def run_case(name: str, pdict: dict, stop_name: str | None) -> dict:
     from .runner import Job
     from .simulation import RunInterrupted, SimulationError
 
-    p = Params.from_dict(pdict).validate()
+    p = Params.from_saved(pdict).validate()  # to_dict holds every kind's scene keys
     out = p.run.out
     stop = _stop_event(stop_name)
     if stop is not None and stop.is_set():
@@ -385,12 +385,14 @@ def start_cluster(cluster: dict, share: int, jobs: int | None, scheduler: str | 
     if kind == "local":
         n = jobs or cluster.get("workers") or max(1, (os.cpu_count() or 1) // share)
         # Ctrl-C in a terminal reaches the whole process group: the worker processes ignore
-        # SIGINT (inherited from here while they start), so only this process acts on it and
-        # every run stops with a checkpoint instead of dying with its worker
+        # SIGINT (inherited from here while they start, and set by sweep_worker in each one,
+        # a restarted worker included), so only this process acts on it and every run stops
+        # with a checkpoint instead of dying with its worker
         old = signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             with dask.config.set(QUIET_WORKERS):
                 lc = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                  preload=["taichi_shear.sweep_worker"],
                                   resources={"process": 1, "cores": share},
                                   dashboard_address=cluster.get("dashboard", ":8787"),
                                   silence_logs=logging.ERROR)
@@ -438,8 +440,8 @@ def write_index(results: str, cases: list[tuple[str, Params]], records: dict) ->
             for k in ("steady_step", "nu_mean_profile", "T", "p_bottom", "s_bottom",
                       "slip_bottom", "trapped_bottom"):
                 row[k] = m.get(k)
-            if m.get("p_bottom"):
-                row["wall_s"] = m.get("s_bottom", 0.0) / m["p_bottom"]
+            if m.get("p_bottom") and m.get("s_bottom") is not None:
+                row["wall_s"] = m["s_bottom"] / m["p_bottom"]
         rows.append(row)
     io.write_json(os.path.join(results, "index.json"), rows)
     with io.atomic_open(os.path.join(results, "index.csv"), newline="") as fh:

@@ -47,11 +47,37 @@ class HexLattice:
         return self.nx * self.nz
 
 
-def hex_lattice(psi: float, lx: float, lz: float) -> HexLattice:
-    """Fit the hexagonal array of bumpiness psi (rad) to an lx x lz periodic wall (see module doc)."""
+def hex_counts(psi: float, lx: float, lz: float) -> tuple[int, int]:
+    """(nx, nz): spheres along x and rows along z of the hexagonal wall of bumpiness psi (rad)
+    fitted to an lx x lz wall (see module doc); nothing is built."""
     a = 2.0 * math.sin(psi)
     nx = max(1, int(math.floor(lx / a + 1e-9)))
     nz = max(1, int(round(lz / (a * math.sqrt(3.0) / 2.0))))
+    return nx, nz
+
+
+def wall_sphere_count(wall: str, psi: float, lx: float, lz: float) -> int:
+    """Spheres of one bumpy wall ("hex": the fitted lattice; "random": the monolayer's target,
+    an upper bound of what it places), counted before anything is built."""
+    if wall == "hex":
+        nx, nz = hex_counts(psi, lx, lz)
+        return nx * nz
+    return disordered_wall_target(lx, lz)
+
+
+def disordered_wall_target(lx: float, lz: float) -> int:
+    """Spheres asked of a random wall monolayer: random sequential addition's jamming density
+    of unit disks, 0.547 of a plane's 4/pi per unit area, over lx x lz."""
+    return int(RSA_JAMMING * lx * lz / (math.pi / 4.0))
+
+
+RSA_JAMMING = 0.547
+"""Areal coverage at which random sequential addition of disks jams (Feder 1980)."""
+
+
+def hex_lattice(psi: float, lx: float, lz: float) -> HexLattice:
+    """Fit the hexagonal array of bumpiness psi (rad) to an lx x lz periodic wall (see module doc)."""
+    nx, nz = hex_counts(psi, lx, lz)
     sx, sz = lx / nx, lz / nz
     k = nz // 2
     shifts = np.array([((j * k) % nz) / nz * sx for j in range(nz)])

@@ -62,10 +62,12 @@ def test_views_of_the_shear_cell_show_spheres():
     r = Renderer(sc, 320, 180)
     for view in VIEWS:
         img = r.frame(sc.x, sc.v, view, "vx")
-        drawn = np.mean(np.any(img[:, :320] != 255, axis=2))
+        drawn = np.mean(np.any(img[:, :320 - 70] != 255, axis=2))
         assert drawn > 0.1, view
     img = r.frame(sc.x, sc.v, "side", "vx")
-    assert img.shape == (180, 320 + 70, 3)  # with the colour bar
+    assert img.shape == (180, 320, 3)  # the size asked, the colour bar's 70 columns included
+    assert np.any(img[:, 320 - 70:] != 255)  # the bar is drawn there
+    assert r.frame(sc.x, sc.v, "side", "status").shape == (180, 320, 3)  # no bar: white
 
 
 def test_movie_has_the_requested_frames_and_size(tmp_path):

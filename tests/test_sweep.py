@@ -303,3 +303,39 @@ def test_a_sweep_file_states_the_parameters_its_committed_results_were_made_with
         assert state == "done", f"{path} case {name}: {state} ({why})"
         checked += 1
     assert checked > 0, f"{path}: no committed case found under its results folder"
+
+
+@pytest.mark.slow
+def test_ctrl_c_after_a_worker_restart_still_stops_its_run_with_a_checkpoint(tmp_path):
+    """A worker the nanny restarted after a crash ignores SIGINT like the first one: Ctrl-C
+    to the process group stops its run with a checkpoint instead of killing it."""
+    f = tmp_path / "sweep.toml"
+    f.write_text(SWEEP.format(results=tmp_path / "res", steps=10**8, ckpt=5000)
+                 .split("[[case]]")[0] + '[[case]]\nname = "a"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", str(f),
+                             "--jobs", "1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    res = tmp_path / "res" / "a"
+    wait_for(res / "checkpoint.npz")
+    first = json.loads((res / "worker.json").read_text())["pid"]
+    os.kill(first, signal.SIGKILL)
+    deadline = time.time() + 180
+    while time.time() < deadline:
+        info = json.loads((res / "worker.json").read_text())
+        if info["pid"] != first and "attempt 2" in (res / "run.log").read_text():
+            break
+        time.sleep(0.1)
+    else:
+        proc.kill()
+        pytest.fail("the case did not start again on a restarted worker")
+    step0 = read_state(str(res / "checkpoint.npz"), meta_only=True)[1]["step"]
+    while read_state(str(res / "checkpoint.npz"), meta_only=True)[1]["step"] == step0:
+        assert time.time() < deadline, "the restarted run wrote no checkpoint"
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 130, out
+    assert "KeyboardInterrupt" not in out, out
+    assert index(tmp_path)["a"]["state"] == "stopped", out
+    log = (res / "run.log").read_text()
+    assert log.rstrip().splitlines()[-1].split(" ", 2)[2].startswith("stopped at step"), log

@@ -145,8 +145,8 @@ def test_binding_beyond_loopback_warns(finished):
                              "--host", "0.0.0.0", "--port", "0"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
-        lines = [proc.stdout.readline() for _ in range(2)]  # Taichi's banner may come first
-        assert any("open http://127.0.0.1:" in line for line in lines), lines
+        line = proc.stdout.readline()  # stdout holds the command's own lines only
+        assert "open http://127.0.0.1:" in line, line
     finally:
         proc.kill()
     _, err = proc.communicate(timeout=30)

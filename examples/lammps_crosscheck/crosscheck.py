@@ -33,6 +33,7 @@ import sys
 
 import numpy as np
 
+from ekt.files import write_json
 from taichi_shear.lammps_peer import deck_command, lammps_variables
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -156,8 +157,7 @@ def save_cached(folder: str, name: str, key: dict, res: dict) -> None:
     keep = {k: res[k] for k in QUANTITIES if k in res}  # s/p and nu_core: summarize's own
     keep["profile"] = {k: np.asarray(v, float).tolist() for k, v in res["profile"].items()
                        if np.ndim(v) == 1}
-    with open(os.path.join(folder, name), "w") as fh:
-        json.dump({"key": key, "results": keep}, fh, default=float)
+    write_json(os.path.join(folder, name), {"key": key, "results": keep})
 
 
 def lammps_finished(folder: str) -> bool:
@@ -282,10 +282,9 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"| {r['quantity']} | {r['taichi_shear']:.5g} +- {r['taichi_shear_err']:.2g} | "
               f"{r['lammps']:.5g} +- {r['lammps_err']:.2g} | {r['difference_sigma']:+.1f} |")
-    with open(os.path.join(args.out, "crosscheck.json"), "w") as fh:
-        json.dump({"state": args.state, "steps": args.steps, "replicas": args.replicas,
-                   "variables": variables, "rows": rows, "ours": ours, "lammps": theirs},
-                  fh, indent=1, default=float)
+    write_json(os.path.join(args.out, "crosscheck.json"),
+               {"state": args.state, "steps": args.steps, "replicas": args.replicas,
+                "variables": variables, "rows": rows, "ours": ours, "lammps": theirs})
     plot(os.path.join(args.out, "profiles.png"), [{"profile": p} for p in raw_ours],
          [{"profile": p} for p in raw_theirs])
     return 0

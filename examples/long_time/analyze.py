@@ -34,11 +34,11 @@ time) and <out>/<name>.json with:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 
 import numpy as np
 
+from ekt.files import write_json
 from taichi_shear.folder import RunFolder
 
 LAYER_PROMINENCE = 0.015
@@ -224,8 +224,7 @@ def analyze(folder: str, out: str) -> dict:
            "cooling_slopes": cooling_slopes(series)}
     os.makedirs(out, exist_ok=True)
     plot(os.path.join(out, f"{name}_layers.png"), name, h, gap)
-    with open(os.path.join(out, f"{name}.json"), "w") as fh:
-        json.dump(res, fh, indent=1)
+    write_json(os.path.join(out, f"{name}.json"), res)
     return res
 
 

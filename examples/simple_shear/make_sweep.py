@@ -35,6 +35,7 @@ import math
 import os
 
 from ekt.closures import radial_distribution
+from ekt.files import write_json
 from ekt.simple_shear import simple_shear
 from taichi_shear.contact import PAIR_REDUCED_MASS, contact_time, damping_from_restitution
 
@@ -94,8 +95,7 @@ def calibrate(results: str) -> dict:
         tcf = m.get("t_c_times_collision_frequency")
         if tcf and tcf > CALIBRATE_ABOVE * CONTACT_SHARE:
             out[os.path.basename(os.path.dirname(path))] = CONTACT_SHARE / tcf
-    with open(os.path.join(HERE, CALIBRATION), "w") as fh:
-        json.dump(out, fh, indent=1, sort_keys=True)
+    write_json(os.path.join(HERE, CALIBRATION), dict(sorted(out.items())))
     return out
 
 
