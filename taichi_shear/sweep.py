@@ -248,6 +248,8 @@ def run_case(name: str, pdict: dict, stop_name: str | None) -> dict:
     if state == "changed":
         return {"name": name, "state": "failed", "step": None, "reason": reason}
     try:
+        if state == "resumable":
+            _reach_checkpoint(p, out)
         # the job checks and locks the folder and clears stray temporaries; a "new" case may
         # hold what an earlier failed attempt left (last_good.npz): overwritten
         job = Job(p, resume=out if state == "resumable" else None, overwrite=state == "new")
@@ -268,6 +270,22 @@ def run_case(name: str, pdict: dict, stop_name: str | None) -> dict:
                 "reason": f"{type(exc).__name__}: {exc}"}
     _log(out, f"done at step {summary['step']}")
     return {"name": name, "state": "done", "step": summary["step"], "reason": ""}
+
+
+def _reach_checkpoint(p: Params, out: str) -> None:
+    """A sweep file shortened below a stopped case's checkpoint ends that case where it
+    stopped: run.steps becomes the checkpoint's step (the resumed run writes its outputs and
+    its summary records the steps it ran; a resume from the command line refuses instead)."""
+    from .runner import CHECKPOINT
+
+    try:
+        step = io.read_state(os.path.join(out, CHECKPOINT), meta_only=True)[1].get("step")
+    except io.StateFileError:
+        return  # the job's own check names what is wrong
+    if isinstance(step, int) and step > p.run.steps:
+        _log(out, f"run.steps = {p.run.steps} is below the checkpoint's step {step}: the case "
+                  f"ends there")
+        p.run.steps = step
 
 
 class _Reporter:
