@@ -172,13 +172,24 @@ def _spoil(path, how):
     ("bogus_phase", ["phase 'bogus'"]),
     ("trap_length", ["m_trap_since has shape (297,)"]),
 ])
-def test_a_spoiled_checkpoint_entry_is_named_before_any_work(done_run, tmp_path, how, words):
+def test_a_spoiled_checkpoint_entry_is_named_before_any_work(done_run, tmp_path, capsys,
+                                                             monkeypatch, how, words):
+    """Run in this process: the refusal comes before Taichi is even initialised."""
+    from taichi_shear import backend
+    from taichi_shear.cli import main
+
+    def no_init(*a, **k):
+        raise AssertionError("Taichi was initialised: the checkpoint was not refused first")
+
     out = tmp_path / "run"
     shutil.copytree(done_run, out)
     _spoil(out / "checkpoint.npz", how)
-    r = cli("run", "--resume", str(out), "--steps", "3000")
-    one_line_error(r, 2, *words)
-    assert "compiling" not in r.stderr  # refused before any kernel was made
+    monkeypatch.setattr(backend, "init", no_init)
+    rc = main(["run", "--resume", str(out), "--steps", "3000"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    for w in words:
+        assert w in err, (w, err)
     assert strict_json(out / "summary.json")["step"] == 2000
 
 
