@@ -148,7 +148,7 @@ def _lattice_shape(lx: float, ly: float, lz: float, periodic_y: bool, n: int):
                     np.sqrt((sx / 2) ** 2 + (sz / 2) ** 2 + dy**2))
     nn = np.where(nl == 1, np.minimum(sx, sz), nn)
     i, j = np.unravel_index(int(np.argmax(nn)), nn.shape)
-    return float(nn[i, j]), i + 1, j + 1, int(nl[i, j]), float(dy[i, j] if np.ndim(dy) else dy)
+    return float(nn[i, j]), i + 1, j + 1, int(nl[i, j]), float(dy[i, j])
 
 
 def _lattice(lx: float, ly: float, lz: float, y0: float, periodic_y: bool, n: int):

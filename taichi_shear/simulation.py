@@ -70,7 +70,7 @@ BYTES_BASE = 400e6
 def memory_estimate(p: Params) -> float:
     """Bytes of host memory a CPU run of ``p`` will need, from its sphere count alone."""
     s = p.scene
-    n = {"shear": s.n, "box": s.n, "simple_shear": s.n}.get(s.kind, 2 * s.copies)
+    n = 2 * s.copies if s.kind == "binary" else s.n
     if s.kind == "shear":
         from .walls import wall_sphere_count
 

@@ -81,6 +81,11 @@ def _table(read, problems: list):
         return None
 
 
+def _each(table, shape):
+    """``shape(table)`` for the page, or None where the run has no such table."""
+    return shape(table) if table else None
+
+
 def _dict(value) -> dict:
     """``value`` if it is a JSON object, else {} (a malformed live.json or summary)."""
     return value if isinstance(value, dict) else {}
@@ -112,11 +117,10 @@ def run_report(folder: str, ekt_cache: dict | None = None) -> dict:
                          "e_wall": _dict(summary.get("contact")).get("e_wall"),
                          "psi": sc.get("psi"), "H": sc.get("H"), "n": sc.get("n_flow"),
                          "nu": sc.get("phi")}
-        series = _table(lambda: run.series() and decimated_series(run.series()), problems)
+        series = _table(lambda: _each(run.series(), decimated_series), problems)
         if series:
             rep["series"] = series
-        rep["profile"] = _table(lambda: run.profile() and profile_lists(run.profile()),
-                                problems) or None
+        rep["profile"] = _table(lambda: _each(run.profile(), profile_lists), problems)
     frame = "latest.png" if os.path.exists(os.path.join(folder, "latest.png")) else \
         "profile.png" if os.path.exists(os.path.join(folder, "profile.png")) else None
     rep["frame"] = frame

@@ -131,7 +131,7 @@ def test_ctrl_c_stops_every_run_with_a_checkpoint_and_a_rerun_finishes(tmp_path)
     open(path, "w").write(text.replace("sample_from = 0.5", "sample_from = 0.05"))
     proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", path, "--jobs",
                              "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+                            process_group=0)
     res = tmp_path / "res"
     wait_for(res / "e0.7" / "checkpoint.npz")
     wait_for(res / "e0.9" / "checkpoint.npz")
@@ -314,7 +314,7 @@ def test_ctrl_c_after_a_worker_restart_still_stops_its_run_with_a_checkpoint(tmp
                  .split("[[case]]")[0] + '[[case]]\nname = "a"\n')
     proc = subprocess.Popen([sys.executable, "-m", "taichi_shear.cli", "sweep", str(f),
                              "--jobs", "1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
+                            text=True, process_group=0)
     res = tmp_path / "res" / "a"
     wait_for(res / "checkpoint.npz")
     first = json.loads((res / "worker.json").read_text())["pid"]
